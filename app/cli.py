@@ -19,6 +19,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from app.jsonutil import jsonable
+
 OUTPUT_FORMATS = (".npy", ".csv", ".wav")
 
 
@@ -97,21 +99,6 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         summary["out"] = str(out)
         print(json.dumps(summary, indent=2))
     return 0
-
-
-def jsonable(value: Any) -> Any:
-    """Plain JSON types: numpy scalars to Python, non-finite floats to None (JSON has no NaN)."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        return float(value) if np.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value
 
 
 def max_upload_bytes() -> int:

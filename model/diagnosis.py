@@ -14,7 +14,7 @@ import numpy as np
 from .analysis import Analysis, analyze
 from .parameters import Gearbox
 from .severity import Severity, Thresholds, estimate_severity
-from .templates import DEFAULT_DEGREES, TemplateBank, TemplateCache, build_bank, normalise_operating_point
+from .templates import DEFAULT_DEGREES, TemplateBank, TemplateCache, bank_key, build_bank, normalise_operating_point
 
 #: Templates are at least this long [s], rounded up to whole carrier revolutions.
 TEMPLATE_MIN_DURATION_S = 30.0
@@ -47,17 +47,41 @@ class Diagnosis:
                 "severity": self.severity.as_dict(), "evidence": list(self.severity.evidence)}
 
 
-def diagnose(samples: np.ndarray, fs_hz: float, gearbox: Gearbox, *, speed_rpm: float | None = None,
-             power_kw: float | None = None, band_hz: Any = None, speed_profile_rpm: np.ndarray | None = None,
-             tacho: np.ndarray | None = None, cache: TemplateCache | None = None,
-             thresholds: Thresholds | None = None, workers: int | None = None,
-             progress: Callable[[float], None] | None = None) -> Diagnosis:
-    """Analyse a record [m/s²], find or build the template bank of its operating point, estimate the severity.
+@dataclass(frozen=True)
+class BankRequest:
+    """The template bank a record needs: its operating point snapped to the reuse grid."""
 
-    The bank's speed and power are the record's, snapped to the reuse grid of
-    :func:`model.templates.normalise_operating_point`. Matching always uses the
-    automatic envelope band (the templates' band); a band given here changes
-    the reported features only.
+    gearbox: Gearbox
+    speed_rpm: float          # the bank's carrier speed [rpm]
+    power_kw: float           # the bank's power [kW]
+    fs_hz: float              # the record's f_s, as the bank's [Hz]
+    duration_s: float         # whole carrier turns, ≥ 30 s [s]
+    degrees: tuple = DEFAULT_DEGREES
+    record_speed_rpm: float = math.nan   # the record's own speed [rpm], for the nearby lookup
+    record_power_kw: float = math.nan    # the record's own power [kW]
+
+    @property
+    def key(self) -> str:
+        return bank_key(self.gearbox, self.speed_rpm, self.power_kw, self.fs_hz, self.duration_s,
+                        sorted(self.degrees))
+
+
+@dataclass
+class Prepared:
+    """A record analysed for diagnosis: reported features and the analysis matched against the templates."""
+
+    analysis: Analysis
+    matching: Analysis
+    bank: BankRequest
+
+
+def prepare(samples: np.ndarray, fs_hz: float, gearbox: Gearbox, *, speed_rpm: float | None = None,
+            power_kw: float | None = None, band_hz: Any = None, speed_profile_rpm: np.ndarray | None = None,
+            tacho: np.ndarray | None = None) -> Prepared:
+    """Analyse a record [m/s²] and name the template bank its severity needs.
+
+    Matching always uses the automatic envelope band (the templates' band); a
+    band given here changes the reported features only.
     """
     analysis = analyze(samples, fs_hz, gearbox, speed_rpm=speed_rpm, band_hz=band_hz, power_kw=power_kw,
                        speed_profile_rpm=speed_profile_rpm, tacho=tacho)
@@ -68,14 +92,41 @@ def diagnose(samples: np.ndarray, fs_hz: float, gearbox: Gearbox, *, speed_rpm: 
     record_speed = analysis.operating_point["speed_rpm"]
     record_power = gearbox.rated_power_w / 1e3 if power_kw is None else float(power_kw)
     bank_fs = float(round(fs_hz)) if abs(fs_hz - round(fs_hz)) < 1e-6 * fs_hz else float(fs_hz)
+    speed, power = normalise_operating_point(gearbox, record_speed, record_power)
+    request = BankRequest(gearbox=gearbox, speed_rpm=speed, power_kw=power, fs_hz=bank_fs,
+                          duration_s=template_duration(speed), record_speed_rpm=record_speed,
+                          record_power_kw=record_power)
+    return Prepared(analysis=analysis, matching=matching, bank=request)
+
+
+def diagnose(samples: np.ndarray, fs_hz: float, gearbox: Gearbox, *, speed_rpm: float | None = None,
+             power_kw: float | None = None, band_hz: Any = None, speed_profile_rpm: np.ndarray | None = None,
+             tacho: np.ndarray | None = None, cache: TemplateCache | None = None,
+             thresholds: Thresholds | None = None, workers: int | None = None,
+             progress: Callable[[float], None] | None = None) -> Diagnosis:
+    """Analyse a record [m/s²], find or build the template bank of its operating point, estimate the severity.
+
+    The bank's speed and power are the record's, snapped to the reuse grid of
+    :func:`model.templates.normalise_operating_point`; a cached bank within the
+    reuse tolerance of the record's own point is used instead when there is one.
+    """
+    prepared = prepare(samples, fs_hz, gearbox, speed_rpm=speed_rpm, power_kw=power_kw, band_hz=band_hz,
+                       speed_profile_rpm=speed_profile_rpm, tacho=tacho)
+    request = prepared.bank
     bank = None
     if cache is not None:
-        bank = cache.find_nearby(gearbox, record_speed, record_power, bank_fs, DEFAULT_DEGREES)
+        bank = cache.find_nearby(gearbox, request.record_speed_rpm, request.record_power_kw, request.fs_hz,
+                                 request.degrees)
         if bank is not None and progress is not None:
             progress(1.0)
     if bank is None:
-        speed, power = normalise_operating_point(gearbox, record_speed, record_power)
-        bank = build_bank(gearbox, speed, power, fs_hz=bank_fs, duration_s=template_duration(speed), cache=cache,
-                          workers=workers, progress=progress)
-    severity = estimate_severity(matching, bank, thresholds)
-    return Diagnosis(analysis=analysis, severity=severity, bank=bank, matching_analysis=matching)
+        bank = build_bank(gearbox, request.speed_rpm, request.power_kw, fs_hz=request.fs_hz,
+                          duration_s=request.duration_s, degrees=request.degrees, cache=cache, workers=workers,
+                          progress=progress)
+    return finish(prepared, bank, thresholds)
+
+
+def finish(prepared: Prepared, bank: TemplateBank, thresholds: Thresholds | None = None) -> Diagnosis:
+    """The severity of a prepared record against its bank."""
+    severity = estimate_severity(prepared.matching, bank, thresholds)
+    return Diagnosis(analysis=prepared.analysis, severity=severity, bank=bank, matching_analysis=prepared.matching)

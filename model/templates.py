@@ -51,6 +51,11 @@ def _canonical(value: Any) -> Any:
     return value
 
 
+def gearbox_hash(gearbox: Gearbox) -> str:
+    """sha256 of a gearbox's parameters (its identity in the template index)."""
+    return hashlib.sha256(json.dumps(_canonical(gearbox.to_dict()), sort_keys=True).encode()).hexdigest()
+
+
 def bank_key(gearbox: Gearbox, speed_rpm: float, power_kw: float, fs_hz: float, duration_s: float,
              degrees: Sequence[float]) -> str:
     """sha256 of everything that determines a bank: parameters, operating point, f_s, duration, degrees, versions."""

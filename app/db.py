@@ -1,0 +1,175 @@
+"""Persistence: the SQLAlchemy 2 schema and engine (SQLite in the data directory by default, PostgreSQL by URL).
+
+The schema is created and upgraded by Alembic (``app/migrations``); the ORM
+classes here are its Python face. Raw records are not in the database: they
+are content-addressed files (:mod:`app.storage`), and a row names them by
+their SHA-256.
+
+SQLite runs in WAL mode with ``synchronous=FULL``, so a committed row is on
+disk before the service answers 2xx (API.md: "stores the raw record and its
+metadata durably before it answers").
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import (JSON, DateTime, Float, ForeignKey, Index, Integer, String, Text, TypeDecorator,
+                        UniqueConstraint, create_engine, event)
+from sqlalchemy.engine import Engine
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, sessionmaker
+
+
+def utcnow() -> dt.datetime:
+    return dt.datetime.now(dt.timezone.utc)
+
+
+class UTCDateTime(TypeDecorator):
+    """A timezone-aware UTC datetime stored as naive UTC (SQLite has no zones; PostgreSQL gets the same)."""
+
+    impl = DateTime
+    cache_ok = True
+
+    def process_bind_param(self, value: dt.datetime | None, dialect: Any) -> dt.datetime | None:
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            raise ValueError("naive datetimes are not stored; give a zone")
+        return value.astimezone(dt.timezone.utc).replace(tzinfo=None)
+
+    def process_result_value(self, value: dt.datetime | None, dialect: Any) -> dt.datetime | None:
+        if value is None:
+            return None
+        return value.replace(tzinfo=dt.timezone.utc)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class RecordRow(Base):
+    """A stored raw record: one file per distinct content."""
+
+    __tablename__ = "records"
+    sha256: Mapped[str] = mapped_column(String(64), primary_key=True)
+    size_bytes: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class DiagnosisRow(Base):
+    __tablename__ = "diagnoses"
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    asset_id: Mapped[str] = mapped_column(String(64), index=True)
+    measured_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    received_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    status: Mapped[str] = mapped_column(String(16), index=True)          # pending | done | failed
+    state: Mapped[str | None] = mapped_column(String(16), index=True)    # normal | watch | alarm
+    degree_percent: Mapped[float | None] = mapped_column(Float)
+    record_sha256: Mapped[str] = mapped_column(ForeignKey("records.sha256"))
+    record_info: Mapped[dict] = mapped_column(JSON)
+    request_metadata: Mapped[dict] = mapped_column(JSON)
+    result: Mapped[dict | None] = mapped_column(JSON)
+    error: Mapped[dict | None] = mapped_column(JSON)
+    dedup_key: Mapped[str] = mapped_column(String(64), unique=True)     # sha256(asset, measured_at, content)
+    idempotency_owner: Mapped[str] = mapped_column(String(64))
+    idempotency_key: Mapped[str | None] = mapped_column(String(255))
+    job_id: Mapped[str | None] = mapped_column(String(40))
+    template_set_id: Mapped[str | None] = mapped_column(String(64))
+    owner: Mapped[str] = mapped_column(String(64))
+    __table_args__ = (UniqueConstraint("idempotency_owner", "idempotency_key", name="uq_diagnoses_idempotency"),
+                      Index("ix_diagnoses_asset_measured", "asset_id", "measured_at", "id"),
+                      Index("ix_diagnoses_measured", "measured_at", "id"))
+
+
+class JobRow(Base):
+    __tablename__ = "jobs"
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    kind: Mapped[str] = mapped_column(String(16))                        # diagnosis | template | simulation
+    status: Mapped[str] = mapped_column(String(16), index=True)          # queued | running | done | failed | cancelled
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    params: Mapped[dict] = mapped_column(JSON)
+    result_url: Mapped[str | None] = mapped_column(String(255))
+    error: Mapped[dict | None] = mapped_column(JSON)
+    dedup_key: Mapped[str | None] = mapped_column(String(64), index=True)
+    depends_on: Mapped[str | None] = mapped_column(String(40), index=True)
+    owner: Mapped[str] = mapped_column(String(64))
+    asset_id: Mapped[str | None] = mapped_column(String(64))
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    started_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    finished_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+
+
+class SimulationRow(Base):
+    __tablename__ = "simulations"
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    status: Mapped[str] = mapped_column(String(16))                      # pending | done | failed
+    params: Mapped[dict] = mapped_column(JSON)
+    summary: Mapped[dict | None] = mapped_column(JSON)
+    error: Mapped[dict | None] = mapped_column(JSON)
+    job_id: Mapped[str | None] = mapped_column(String(40))
+    owner: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class TemplateSetRow(Base):
+    """The index of the template cache: one row per bank file, so that lookups never scan the directory."""
+
+    __tablename__ = "template_sets"
+    id: Mapped[str] = mapped_column(String(64), primary_key=True)       # the bank key
+    gearbox_hash: Mapped[str] = mapped_column(String(64), index=True)
+    gearbox_name: Mapped[str | None] = mapped_column(String(64))
+    speed_rpm: Mapped[float] = mapped_column(Float)
+    power_kw: Mapped[float] = mapped_column(Float)
+    fs_hz: Mapped[float] = mapped_column(Float)
+    duration_s: Mapped[float] = mapped_column(Float)
+    degrees: Mapped[list] = mapped_column(JSON)
+    degrees_key: Mapped[str] = mapped_column(Text)
+    model_version: Mapped[str] = mapped_column(String(16))
+    analysis_version: Mapped[str] = mapped_column(String(16))
+    build_seconds: Mapped[float] = mapped_column(Float)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+def make_engine(url: str) -> Engine:
+    """An engine for ``url``; SQLite gets WAL, full fsync, foreign keys and a 30 s busy timeout."""
+    if url.startswith("sqlite"):
+        path = url.split("///", 1)[-1]
+        if path and path != ":memory:":
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+        engine = create_engine(url, connect_args={"timeout": 30, "check_same_thread": False},
+                               pool_size=8, max_overflow=16)
+
+        @event.listens_for(engine, "connect")
+        def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
+            cursor = dbapi_connection.cursor()
+            cursor.execute("PRAGMA journal_mode=WAL")
+            cursor.execute("PRAGMA synchronous=FULL")
+            cursor.execute("PRAGMA foreign_keys=ON")
+            cursor.execute("PRAGMA busy_timeout=30000")
+            cursor.close()
+
+        return engine
+    return create_engine(url, pool_pre_ping=True, pool_size=8, max_overflow=16)
+
+
+def make_sessionmaker(engine: Engine) -> sessionmaker:
+    return sessionmaker(engine, expire_on_commit=False)
+
+
+def migrate(url: str) -> None:
+    """Create or upgrade the schema to the newest Alembic revision."""
+    from alembic import command
+
+    command.upgrade(alembic_config(url), "head")
+
+
+def alembic_config(url: str) -> Any:
+    from alembic.config import Config
+
+    config = Config()
+    config.set_main_option("script_location", str(Path(__file__).parent / "migrations"))
+    config.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
+    return config

@@ -1,0 +1,37 @@
+"""Alembic environment: migrations run against the URL the service was given (app.db.alembic_config)."""
+
+from __future__ import annotations
+
+from alembic import context
+from sqlalchemy import pool
+
+from app.db import Base, make_engine
+
+config = context.config
+target_metadata = Base.metadata
+
+
+def run_migrations_offline() -> None:
+    context.configure(url=config.get_main_option("sqlalchemy.url"), target_metadata=target_metadata,
+                      literal_binds=True, render_as_batch=True)
+    with context.begin_transaction():
+        context.run_migrations()
+
+
+def run_migrations_online() -> None:
+    engine = make_engine(config.get_main_option("sqlalchemy.url"))
+    try:
+        with engine.connect() as connection:
+            # SQLite cannot ALTER most things: batch mode rebuilds tables instead
+            context.configure(connection=connection, target_metadata=target_metadata, render_as_batch=True,
+                              poolclass=pool.NullPool)
+            with context.begin_transaction():
+                context.run_migrations()
+    finally:
+        engine.dispose()
+
+
+if context.is_offline_mode():
+    run_migrations_offline()
+else:
+    run_migrations_online()

@@ -1,0 +1,106 @@
+"""What the routers share: database access off the event loop, gearbox resolution, content negotiation."""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import json
+import math
+from typing import Any, Callable
+
+from fastapi import Request
+from fastapi.responses import JSONResponse
+
+from app.jsonutil import jsonable
+from app.problems import Problem, field_problem
+from model.errors import InputError
+
+PROBLEM_RESPONSES: dict[int | str, dict[str, Any]] = {
+    code: {"model": __import__("app.schemas", fromlist=["ProblemDetail"]).ProblemDetail, "description": text,
+           "content": {"application/problem+json": {}}}
+    for code, text in ((400, "malformed request"), (401, "no valid API key"),
+                       (403, "outside the key's scopes or assets"), (404, "not found"),
+                       (413, "body too large"), (415, "wrong content type"),
+                       (422, "invalid field (problem document naming it)"), (429, "over the key's rate or quota"))}
+
+
+async def in_db(request: Request, fn: Callable[..., Any], *args: Any) -> Any:
+    """Run ``fn(session, *args)`` in a thread with a new session."""
+    sessionmaker = request.app.state.sessionmaker
+
+    def call() -> Any:
+        with sessionmaker() as session:
+            return fn(session, *args)
+
+    return await asyncio.to_thread(call)
+
+
+def resolve_gearbox_field(spec: Any, prefix: tuple, sensor_angle_deg: float | None = None) -> Any:
+    """A validated :class:`model.parameters.Gearbox` from a request's ``gearbox``; a 422 naming the field."""
+    from model.parameters import resolve_gearbox
+
+    if sensor_angle_deg is not None:
+        spec = dict(spec or {"preset": "paper-2mw"})
+        path = dict(spec.get("path") or {}) if isinstance(spec.get("path"), dict) else spec.get("path")
+        if isinstance(path, dict) and "sensor_angle_rad" not in path:
+            path["sensor_angle_rad"] = math.radians(sensor_angle_deg)
+            spec["path"] = path
+    try:
+        return resolve_gearbox(spec)
+    except InputError as exc:
+        field = exc.field if exc.field.startswith("gearbox") else f"gearbox.{exc.field}"
+        raise field_problem(field, exc.message, prefix=prefix) from None
+    except (TypeError, ValueError) as exc:
+        raise field_problem("gearbox", f"not a valid parameter set: {exc}", prefix=prefix) from None
+
+
+def _quality(accept: str, media: str) -> float:
+    """The q of ``media`` in an Accept header: its exact entry, else ``type/*``, else ``*/*``, else 0."""
+    kind = media.split("/")[0] + "/*"
+    found: dict[str, float] = {}
+    for part in accept.split(","):
+        name, *params = part.strip().split(";")
+        q = 1.0
+        for param in params:
+            key, _, value = param.strip().partition("=")
+            if key.strip() == "q":
+                try:
+                    q = float(value)
+                except ValueError:
+                    q = 0.0
+        found[name.strip().lower()] = q
+    for candidate in (media, kind, "*/*"):
+        if candidate in found:
+            return found[candidate]
+    return 0.0
+
+
+def wants_png(request: Request) -> bool:
+    """Content negotiation: a PNG plot when the Accept header prefers ``image/png``, JSON otherwise."""
+    accept = request.headers.get("accept", "").strip()
+    if not accept:
+        return False
+    q_json, q_png = _quality(accept, "application/json"), _quality(accept, "image/png")
+    if q_json <= 0 and q_png <= 0:
+        raise Problem(406, "this route answers application/json or image/png")
+    return q_png > q_json
+
+
+def json_response(doc: Any, status: int = 200, headers: dict[str, str] | None = None) -> JSONResponse:
+    return JSONResponse(jsonable(doc), status_code=status, headers=headers)
+
+
+def encode_cursor(values: dict[str, Any]) -> str:
+    return base64.urlsafe_b64encode(json.dumps(values, separators=(",", ":")).encode()).decode().rstrip("=")
+
+
+def decode_cursor(cursor: str) -> dict[str, Any]:
+    try:
+        padded = cursor + "=" * (-len(cursor) % 4)
+        value = json.loads(base64.urlsafe_b64decode(padded.encode()).decode())
+        if not isinstance(value, dict):
+            raise ValueError
+        return value
+    except (ValueError, UnicodeDecodeError):
+        raise field_problem("cursor", "not a cursor this service gave; pass next_cursor unchanged",
+                            prefix=("query",)) from None

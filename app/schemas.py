@@ -1,0 +1,320 @@
+"""Request and answer models of the HTTP contract (API.md), with units, ranges and examples.
+
+Field names carry their unit where it is not SI-obvious (``speed_rpm``,
+``fs_hz``, ``power_kw``, ``degree_percent``). These models are the OpenAPI
+document's schemas, so their descriptions are what an integrator reads.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Any, Literal
+
+from pydantic import AwareDatetime, BaseModel, ConfigDict, Field
+
+ASSET_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$"
+
+GEARBOX_DESCRIPTION = (
+    "The gearbox: `{\"preset\": \"<name>\"}` (see `GET /v1/gearboxes/presets`), a preset with overrides "
+    "(`{\"preset\": \"paper-2mw\", \"gears\": {\"planets\": 4}}`), or a full parameter object with the fields of "
+    "MODEL.md section 9 (`gears`, `sun`, `ring`, `carrier`, `planet_mass`, `bearing`, `chain`, `path`, ...). "
+    "Unknown fields are an error naming the field. Default: the preset `paper-2mw`.")
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class ProblemDetail(BaseModel):
+    """RFC 9457 problem document (``application/problem+json``)."""
+
+    type: str = Field(..., examples=["/problems/invalid-request"])
+    title: str = Field(..., examples=["Invalid request"])
+    status: int = Field(..., examples=[422])
+    detail: str = Field(..., examples=["metadata.fs_hz: must be > 0 [Hz]"])
+    instance: str | None = None
+    request_id: str | None = None
+    errors: list[dict[str, Any]] | None = Field(None, description="validation failures: `{loc, msg}`",
+                                                 examples=[[{"loc": ["body", "metadata", "fs_hz"],
+                                                             "msg": "must be > 0 [Hz]"}]])
+
+
+# ------------------------------------------------------------------ operations
+class Health(BaseModel):
+    status: Literal["ok"] = "ok"
+
+
+class Readiness(BaseModel):
+    status: Literal["ready", "unavailable"]
+    checks: dict[str, str] = Field(..., description="`ok`, or why the part is not usable: database, "
+                                                    "template_cache, record_store, workers, keys",
+                                   examples=[{"database": "ok", "template_cache": "ok", "workers": "ok"}])
+
+
+# ------------------------------------------------------------------ diagnoses
+class DiagnosisMetadata(Strict):
+    """The `metadata` form field of `POST /v1/diagnoses` (a JSON object)."""
+
+    asset_id: str = Field(..., pattern=ASSET_PATTERN, description="the turbine (letters, digits, `.`, `_`, `-`)",
+                          examples=["WTG-01"])
+    measured_at: AwareDatetime = Field(..., description="start of the record, ISO 8601 with a zone",
+                                       examples=["2026-12-01T10:00:00Z"])
+    fs_hz: float | None = Field(None, gt=0, description="sampling rate [Hz]; required unless the file carries it",
+                                examples=[5120.0])
+    units: Literal["m/s2", "g"] = Field("m/s2", description="units of the samples")
+    speed_rpm: float | None = Field(None, gt=0, le=200, description="carrier (rotor) speed [rpm]; estimated from "
+                                                                    "the record when absent", examples=[12.0])
+    power_kw: float | None = Field(None, gt=0, le=50_000, description="transmitted power [kW]; rated when absent",
+                                   examples=[2000.0])
+    gearbox: dict[str, Any] = Field(default_factory=lambda: {"preset": "paper-2mw"}, description=GEARBOX_DESCRIPTION,
+                                    examples=[{"preset": "paper-2mw"}])
+    sensor_angle_deg: float = Field(90.0, ge=-360, le=360, description="angle of the ring-gear sensor [deg]")
+    format: Literal["csv", "npy", "wav", "f32le", "json", "uff", "tdms"] | None = Field(
+        None, description="the record's format, when the form field and the file name do not tell")
+    channel: str | None = Field(None, max_length=255, description="csv column, or TDMS `group/channel`")
+    envelope_band_rule: Literal["auto", "kurtogram"] = Field(
+        "auto", description="how the envelope band is chosen (auto: fixed mesh orders, as the templates)")
+    watch_percent: float = Field(20.0, ge=0, lt=100, description="degree from which the state is watch [%]")
+    alarm_percent: float = Field(50.0, ge=0, lt=100, description="degree from which the state is alarm [%]")
+
+
+class RecordInfo(BaseModel):
+    samples: int
+    fs_hz: float
+    duration_s: float
+    sha256: str
+    format: str
+    channel: str | None = None
+
+
+class Line(BaseModel):
+    order: int = Field(..., description="harmonic order k (carrier: k f_c; planet pass: m N f_c; sidebands: "
+                                        "f_m + k f_c)")
+    hz: float = Field(..., description="where the line was read [Hz]")
+    amplitude: float | None = Field(None, description="line amplitude [m/s²]")
+
+
+class OperatingPointOut(BaseModel):
+    speed_rpm: float
+    speed_source: Literal["metadata", "estimated", "tacho", "speed profile"] | str
+    speed_uncertainty_rpm: float | None = None
+    power_kw: float | None = None
+    carrier_hz: float
+    mesh_hz: float
+    planet_pass_hz: float
+    template_speed_rpm: float | None = None
+    template_power_kw: float | None = None
+
+
+class Features(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    rms: float | None = Field(None, description="RMS acceleration [m/s²]")
+    peak: float | None = Field(None, description="peak |acceleration| [m/s²]")
+    crest_factor: float | None = None
+    kurtosis: float | None = None
+    envelope_band_hz: list[float] | None = Field(None, description="[lo, hi] of the envelope band [Hz]")
+    carrier_harmonics: list[Line] = Field(default_factory=list, description="envelope lines at k f_c, k = 1..10")
+    planet_pass_harmonics: list[Line] = Field(default_factory=list, description="envelope lines at m N f_c")
+    fault_to_path_ratio: float | None = Field(None, description="MODEL.md V6 ratio (fault lines / path lines)")
+    mesh_sidebands: list[Line] = Field(default_factory=list, description="spectrum lines at f_m + k f_c")
+
+
+class SeverityOut(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    degree_percent: float | None = Field(None, description="looseness degree, posterior median [%]")
+    interval_percent: list[float] | None = Field(None, description="90 % highest-density interval [%]")
+    eccentric_distance_mm: float | None = Field(None, description="outer-ring eccentric distance [mm]")
+    state: Literal["normal", "watch", "alarm"] | None = None
+    confidence: float | None = Field(None, description="posterior probability of the state")
+    method: str | None = None
+    template_set_id: str | None = None
+
+
+class Iso10816(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    zone: str | None = None
+    band: str | None = None
+    value: float | None = None
+
+
+class Diagnosis(BaseModel):
+    id: str = Field(..., examples=["dg_5f0c2a9e4b7d4c1a8e3f6b2d"])
+    asset_id: str
+    measured_at: dt.datetime
+    received_at: dt.datetime
+    status: Literal["pending", "done", "failed"]
+    record: RecordInfo
+    operating_point: OperatingPointOut | None = None
+    features: Features | None = None
+    severity: SeverityOut | None = None
+    evidence: list[str] = Field(default_factory=list, description="short human-readable sentences")
+    iso_10816_21: Iso10816 | None = Field(None, description="ISO 10816-21 zone where the record's band allows it")
+    job_id: str | None = None
+    error: dict[str, Any] | None = Field(None, description="why a failed diagnosis failed")
+
+
+class Accepted(BaseModel):
+    """202: the work goes on in a job; poll `status_url`."""
+
+    job_id: str
+    status_url: str
+    diagnosis_id: str | None = None
+    simulation_id: str | None = None
+    template_set_id: str | None = None
+
+
+class DiagnosisList(BaseModel):
+    items: list[Diagnosis]
+    next_cursor: str | None = Field(None, description="pass as `cursor` for the next page; null on the last")
+
+
+class SpectrumLine(BaseModel):
+    kind: Literal["carrier_harmonic", "planet_pass", "mesh", "mesh_sideband"]
+    order: int
+    hz: float
+    label: str
+    amplitude: float | None = None
+
+
+class Spectrum(BaseModel):
+    frequency_hz: list[float] = Field(..., description="[Hz]")
+    amplitude: list[float] = Field(..., description="amplitude [m/s²] (envelope: of the band-passed envelope)")
+    lines: list[SpectrumLine] = Field(..., description="the kinematic lines, where the analysis read them")
+
+
+class TrendPoint(BaseModel):
+    diagnosis_id: str
+    measured_at: dt.datetime
+    status: str
+    state: str | None = None
+    degree_percent: float | None = None
+    interval_percent: list[float] | None = None
+    speed_rpm: float | None = None
+    rms: float | None = None
+    kurtosis: float | None = None
+    fault_to_path_ratio: float | None = None
+
+
+class Trend(BaseModel):
+    asset_id: str
+    points: list[TrendPoint]
+
+
+class AssetSummary(BaseModel):
+    asset_id: str
+    diagnoses: int
+    latest_measured_at: dt.datetime | None = None
+    latest_diagnosis_id: str | None = None
+    state: str | None = None
+    degree_percent: float | None = None
+
+
+class AssetList(BaseModel):
+    items: list[AssetSummary]
+    next_cursor: str | None = None
+
+
+# ------------------------------------------------------------------ simulations and templates
+class Fault(Strict):
+    planet: int = Field(1, ge=1, le=32, description="which planet's bearing is loose (1-based)")
+    degree_percent: float = Field(0.0, ge=0, lt=100, description="looseness degree [%]; 0 is healthy")
+
+
+SimulationOutput = Literal["signal", "spectrum", "envelope", "support_stiffness"]
+
+
+class SimulationRequest(Strict):
+    gearbox: dict[str, Any] = Field(default_factory=lambda: {"preset": "paper-2mw"}, description=GEARBOX_DESCRIPTION)
+    speed_rpm: float = Field(12.0, gt=0, le=200, description="carrier speed [rpm]")
+    power_kw: float | None = Field(None, gt=0, le=50_000, description="power [kW]; rated when absent")
+    fault: Fault = Field(default_factory=Fault)
+    fs_hz: float = Field(5120.0, gt=0, le=100_000, description="sampling rate [Hz]")
+    duration_s: float = Field(30.0, gt=0, description="record length [s] (at most PLANETSCOPE_MAX_SIMULATION_S)")
+    outputs: list[SimulationOutput] = Field(default_factory=lambda: ["spectrum"], max_length=4,
+                                            description="what the answer carries; the signal is always stored")
+    fmax_hz: float | None = Field(None, gt=0, description="cut the returned spectra at this frequency [Hz]")
+
+
+class Simulation(BaseModel):
+    id: str
+    status: Literal["pending", "done", "failed"]
+    created_at: dt.datetime
+    request: dict[str, Any]
+    summary: dict[str, Any] | None = None
+    spectrum: dict[str, Any] | None = None
+    envelope: dict[str, Any] | None = None
+    support_stiffness: dict[str, Any] | None = None
+    features: dict[str, Any] | None = None
+    signal_url: str | None = None
+    job_id: str | None = None
+    error: dict[str, Any] | None = None
+
+
+class TemplateRequest(Strict):
+    gearbox: dict[str, Any] = Field(default_factory=lambda: {"preset": "paper-2mw"}, description=GEARBOX_DESCRIPTION)
+    speed_rpm: float = Field(..., gt=0, le=200, description="carrier speed [rpm]", examples=[12.0])
+    power_kw: float | None = Field(None, gt=0, le=50_000, description="power [kW]; rated when absent")
+    fs_hz: float = Field(5120.0, gt=0, le=100_000, description="sampling rate [Hz]")
+    duration_s: float | None = Field(None, gt=0, description="record length [s]; default whole turns, ≥ 30 s")
+    degrees_percent: list[float] = Field(default_factory=lambda: [float(d) for d in range(0, 100, 10)],
+                                         min_length=2, max_length=50, description="fault degrees [%], with 0")
+
+
+class TemplateSet(BaseModel):
+    id: str = Field(..., description="hash of everything that determines the set (parameters, operating point, "
+                                     "f_s, duration, degrees, model and analysis versions)")
+    gearbox: str | None = Field(None, description="preset name, when the parameters are a preset's")
+    gearbox_hash: str
+    speed_rpm: float
+    power_kw: float
+    fs_hz: float
+    duration_s: float
+    degrees_percent: list[float]
+    model_version: str
+    analysis_version: str
+    build_seconds: float
+    created_at: dt.datetime
+    features: list[dict[str, Any]] | None = Field(None, description="MODEL.md section 8 features at each degree")
+
+
+class TemplateSetList(BaseModel):
+    items: list[TemplateSet]
+    next_cursor: str | None = None
+
+
+class Preset(BaseModel):
+    name: str
+    description: str
+    parameters: dict[str, Any]
+
+
+class PresetList(BaseModel):
+    items: list[Preset]
+    next_cursor: str | None = None
+
+
+class KinematicsRequest(Strict):
+    gearbox: dict[str, Any] = Field(default_factory=lambda: {"preset": "paper-2mw"}, description=GEARBOX_DESCRIPTION)
+    speed_rpm: float = Field(..., gt=0, le=200, description="carrier speed [rpm]", examples=[12.0])
+
+
+class Kinematics(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    speed_rpm: float
+    frequencies_hz: dict[str, float] = Field(..., description="fault-frequency table [Hz]")
+    frames: dict[str, str] = Field(..., description="the frame each frequency is seen in")
+
+
+# ------------------------------------------------------------------ jobs
+class Job(BaseModel):
+    id: str
+    kind: Literal["diagnosis", "template", "simulation"]
+    status: Literal["queued", "running", "done", "failed", "cancelled"]
+    progress: float = Field(..., ge=0, le=1)
+    result_url: str | None = None
+    error: dict[str, Any] | None = None
+    created_at: dt.datetime
+    started_at: dt.datetime | None = None
+    finished_at: dt.datetime | None = None
+    attempts: int = 0
+    waiting_for: str | None = Field(None, description="the template job this job waits on")

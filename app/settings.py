@@ -1,0 +1,77 @@
+"""The service's settings: environment variables with the ``PLANETSCOPE_`` prefix (API.md "Access").
+
+Every limit the service enforces is here, with its default and unit, so that
+an operator can read one page to know what a client may send.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    """``PLANETSCOPE_<NAME>`` for each field (case-insensitive)."""
+
+    model_config = SettingsConfigDict(env_prefix="PLANETSCOPE_", extra="ignore")
+
+    data_dir: Path = Field(Path("data"), description="database (SQLite default), stored records, template cache")
+    database_url: str | None = Field(None, description="SQLAlchemy URL; default sqlite:///<data_dir>/planetscope.db")
+    api_keys_file: Path | None = Field(None, description="JSON keys file (app/keys.py); none: open, loopback only")
+    workers: int | None = Field(None, ge=1, le=64, description="worker processes (default: the core count)")
+    sync_budget_s: float = Field(20.0, ge=0, le=600,
+                                 description="longest a POST waits for its result before answering 202 [s]")
+    max_upload_mb: float = Field(64.0, gt=0, le=4096, description="largest record upload [MiB]")
+    max_json_kb: float = Field(1024.0, gt=0, le=65536, description="largest JSON request body [KiB]")
+    max_samples: int = Field(32 * 2**20, ge=16, description="most samples in one record")
+    max_duration_s: float = Field(3600.0, gt=0, description="longest record [s]")
+    min_fs_hz: float = Field(100.0, gt=0, description="lowest sampling rate accepted [Hz]")
+    max_fs_hz: float = Field(100_000.0, gt=0, description="highest sampling rate accepted [Hz]")
+    max_simulation_s: float = Field(120.0, gt=0, description="longest simulated record [s]")
+    rate_limit_per_minute: float = Field(6000.0, gt=0, description="requests per key per minute (token bucket)")
+    rate_burst: float = Field(200.0, ge=1, description="requests a key may send at once before the rate applies")
+    job_quota_per_key: int = Field(4, ge=1, description="simulation/template jobs one key may have queued or running")
+    max_list_limit: int = Field(500, ge=1, description="largest page of a list answer")
+    clock_skew_s: float = Field(300.0, ge=0, description="how far in the future a measured_at may lie [s]")
+    log_level: str = Field("INFO", description="logging level of the JSON logs")
+
+    @field_validator("log_level")
+    @classmethod
+    def _level(cls, value: str) -> str:
+        value = value.upper()
+        if value not in ("DEBUG", "INFO", "WARNING", "ERROR"):
+            raise ValueError("one of DEBUG, INFO, WARNING, ERROR")
+        return value
+
+    @property
+    def worker_count(self) -> int:
+        return self.workers or os.cpu_count() or 1
+
+    @property
+    def sqlalchemy_url(self) -> str:
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.data_dir / 'planetscope.db').resolve()}"
+
+    @property
+    def max_upload_bytes(self) -> int:
+        return int(self.max_upload_mb * 2**20)
+
+    @property
+    def max_json_bytes(self) -> int:
+        return int(self.max_json_kb * 2**10)
+
+    @property
+    def records_dir(self) -> Path:
+        return self.data_dir / "records"
+
+    @property
+    def templates_dir(self) -> Path:
+        return self.data_dir / "templates"
+
+    @property
+    def simulations_dir(self) -> Path:
+        return self.data_dir / "simulations"

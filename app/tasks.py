@@ -1,0 +1,283 @@
+"""Work that runs in the worker processes: analysis, severity, template simulations, reference simulations.
+
+Each function here is a top-level function with plain arguments so that it
+can be sent to a :class:`concurrent.futures.ProcessPoolExecutor`; the results
+are plain dicts and arrays. The worker processes open their own database
+engine (read-mostly: the template index, and the progress and cancellation of
+their job) and their own template cache, so a warm bank is parsed once per
+process and kept in memory.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from model.errors import InputError
+
+_STATE: dict[str, Any] = {}
+
+#: Progress is written to the database at most this often [s].
+PROGRESS_INTERVAL_S = 0.5
+
+
+class Cancelled(Exception):
+    """The job was cancelled while it ran."""
+
+
+def init_worker(database_url: str, data_dir: str) -> None:
+    """Process initialiser: settings of this worker (the engine is opened on first use)."""
+    _STATE.clear()
+    _STATE["database_url"] = database_url
+    _STATE["data_dir"] = Path(data_dir)
+    # a worker is single-threaded: BLAS threads would only fight the other workers for the cores
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def _sessionmaker() -> Any:
+    if "sessionmaker" not in _STATE:
+        from app.db import make_engine, make_sessionmaker
+
+        _STATE["sessionmaker"] = make_sessionmaker(make_engine(_STATE["database_url"]))
+    return _STATE["sessionmaker"]
+
+
+def _cache() -> Any:
+    if "cache" not in _STATE:
+        from model.templates import TemplateCache
+
+        _STATE["cache"] = TemplateCache(_STATE["data_dir"] / "templates")
+    return _STATE["cache"]
+
+
+def warm_up() -> float:
+    """Import the model and load the compiled kernel (numba's on-disk cache) before the first request [s]."""
+    started = time.perf_counter()
+    from model.simulation import simulate
+
+    simulate("paper-2mw", speed_rpm=12.0, fs_hz=2048.0, duration_s=0.05, settle_s=0.0)
+    return time.perf_counter() - started
+
+
+def ping() -> int:
+    """For /readyz: the pool answers."""
+    return os.getpid()
+
+
+# ---------------------------------------------------------------- records
+def load_record(sha256: str, meta: dict[str, Any]) -> Any:
+    """The stored raw record ``sha256`` read with the metadata's format, channel, f_s and units."""
+    from app.storage import RecordStore
+    from model.records import read_record
+
+    data = RecordStore(_STATE["data_dir"] / "records").get(sha256)
+    return read_record(data, format=meta.get("format"), filename=meta.get("filename"), channel=meta.get("channel"),
+                       fs_hz=meta.get("fs_hz"), units=meta.get("units") or "m/s2", max_bytes=None)
+
+
+def gearbox_of(meta: dict[str, Any]) -> Any:
+    from model.parameters import resolve_gearbox
+
+    return resolve_gearbox(meta["gearbox_resolved"])
+
+
+def find_bank(request: Any) -> Any:
+    """A cached bank for ``request`` (:class:`model.diagnosis.BankRequest`) through the database index.
+
+    The same rule as :meth:`model.templates.TemplateCache.find_nearby`: same
+    gearbox, f_s, degrees and versions; speed within half the reuse tolerance
+    of the record's, power within half of its tolerance (of rated); the
+    nearest in speed. An index row whose file is gone is ignored.
+    """
+    from sqlalchemy import select
+
+    from app.db import TemplateSetRow
+    from model.analysis import ANALYSIS_VERSION
+    from model.templates import POWER_REUSE_TOLERANCE, SPEED_REUSE_TOLERANCE, gearbox_hash
+    from model.version import MODEL_VERSION
+
+    speed, power = request.record_speed_rpm, request.record_power_kw
+    rated_kw = request.gearbox.rated_power_w / 1e3
+    d_speed = 0.5 * SPEED_REUSE_TOLERANCE * speed * (1 + 1e-9)
+    d_power = 0.5 * POWER_REUSE_TOLERANCE * rated_kw * (1 + 1e-9)
+    with _sessionmaker()() as session:
+        rows = session.scalars(select(TemplateSetRow).where(
+            TemplateSetRow.gearbox_hash == gearbox_hash(request.gearbox),
+            TemplateSetRow.fs_hz.between(request.fs_hz * (1 - 1e-9), request.fs_hz * (1 + 1e-9)),
+            TemplateSetRow.speed_rpm.between(speed - d_speed, speed + d_speed),
+            TemplateSetRow.power_kw.between(power - d_power, power + d_power),
+            TemplateSetRow.degrees_key == degrees_key(request.degrees),
+            TemplateSetRow.model_version == MODEL_VERSION,
+            TemplateSetRow.analysis_version == ANALYSIS_VERSION)).all()
+    for row in sorted(rows, key=lambda r: abs(r.speed_rpm - speed)):
+        bank = _cache().load(row.id)
+        if bank is not None and bank.gearbox == request.gearbox:
+            return bank
+    return None
+
+
+def degrees_key(degrees: Any) -> str:
+    return json.dumps([float(d) for d in sorted(degrees)])
+
+
+def bank_spec(request: Any) -> dict[str, Any]:
+    """A template job's parameters for a bank request (JSON)."""
+    return {"gearbox": request.gearbox.to_dict(), "speed_rpm": request.speed_rpm, "power_kw": request.power_kw,
+            "fs_hz": request.fs_hz, "duration_s": request.duration_s, "degrees_percent": list(request.degrees)}
+
+
+def run_diagnosis(sha256: str, meta: dict[str, Any]) -> dict[str, Any]:
+    """Analyse a stored record and, when its bank is cached, estimate the severity.
+
+    Returns ``{"status": "done", "result": ...}``, ``{"status": "needs_templates",
+    "bank_key", "template": <template job params>}`` or ``{"status": "failed",
+    "error": {"field", "message"}}`` for a record the analysis refuses.
+    """
+    from app.jsonutil import jsonable
+    from model.diagnosis import finish, prepare
+    from model.severity import Thresholds
+
+    try:
+        record = load_record(sha256, meta)
+        gearbox = gearbox_of(meta)
+        prepared = prepare(record.samples, record.fs_hz, gearbox, speed_rpm=meta.get("speed_rpm"),
+                           power_kw=meta.get("power_kw"), band_hz=meta.get("envelope_band_rule") or "auto",
+                           speed_profile_rpm=record.speed_rpm, tacho=record.tacho)
+        bank = find_bank(prepared.bank)
+        if bank is None:
+            return {"status": "needs_templates", "bank_key": prepared.bank.key, "template": bank_spec(prepared.bank)}
+        thresholds = Thresholds(meta.get("watch_percent", 20.0), meta.get("alarm_percent", 50.0)).validate()
+        result = finish(prepared, bank, thresholds).as_dict()
+    except InputError as exc:
+        return {"status": "failed", "error": {"field": exc.field, "message": exc.message}}
+    return {"status": "done", "result": jsonable(result), "template_set_id": bank.key}
+
+
+def record_spectrum(sha256: str, meta: dict[str, Any], which: str, fmax_hz: float | None,
+                    max_points: int) -> dict[str, Any]:
+    """The amplitude spectrum (``which="spectrum"``) or envelope spectrum of a stored record, cut at ``fmax_hz``.
+
+    The analysis is the diagnosis's (same speed, band and whole-turn cut); with more
+    than ``max_points`` bins below ``fmax_hz`` the spectrum is reduced by taking the
+    largest amplitude of each group of bins, so no line is lost from a plot.
+    """
+    from model.analysis import analyze
+
+    record = load_record(sha256, meta)
+    gearbox = gearbox_of(meta)
+    analysis = analyze(record.samples, record.fs_hz, gearbox, speed_rpm=meta.get("speed_rpm_used"),
+                       band_hz=meta.get("envelope_band_rule") or "auto", power_kw=meta.get("power_kw"),
+                       speed_profile_rpm=record.speed_rpm, tacho=record.tacho)
+    freqs, amp = analysis.spectrum if which == "spectrum" else analysis.envelope
+    if fmax_hz is not None:
+        keep = freqs <= fmax_hz
+        freqs, amp = freqs[keep], amp[keep]
+    if freqs.size > max_points:
+        group = math.ceil(freqs.size / max_points)
+        n = freqs.size // group * group
+        idx = np.argmax(amp[:n].reshape(-1, group), axis=1) + np.arange(0, n, group)
+        freqs, amp = freqs[idx], amp[idx]
+    return {"frequency_hz": freqs.astype(float), "amplitude": amp.astype(float)}
+
+
+# ---------------------------------------------------------------- jobs with progress
+class JobProgress:
+    """Progress of one job written to its row (throttled); raises :class:`Cancelled` once the job is cancelled."""
+
+    def __init__(self, job_id: str):
+        self.job_id = job_id
+        self._last = 0.0
+
+    def __call__(self, fraction: float) -> None:
+        now = time.monotonic()
+        if now - self._last < PROGRESS_INTERVAL_S and fraction < 1.0:
+            return
+        self._last = now
+        from sqlalchemy import update
+
+        from app.db import JobRow
+
+        with _sessionmaker()() as session:
+            status = session.get(JobRow, self.job_id).status
+            if status == "cancelled":
+                raise Cancelled(self.job_id)
+            session.execute(update(JobRow).where(JobRow.id == self.job_id, JobRow.status == "running")
+                            .values(progress=float(min(max(fraction, 0.0), 0.99))))
+            session.commit()
+
+
+def template_degree(args: tuple) -> dict[str, Any]:
+    """One degree of a template bank (see :func:`model.templates._template_features`)."""
+    from app.jsonutil import jsonable
+    from model.templates import _template_features
+
+    return jsonable(_template_features(args))
+
+
+def run_simulation(simulation_id: str, job_id: str, params: dict[str, Any]) -> dict[str, Any]:
+    """A reference simulation: the signal to ``simulations/<id>.npy``, the result document to ``<id>.json``.
+
+    Returns the summary, or ``{"cancelled": True}``.
+    """
+    from app.jsonutil import jsonable
+    from app.storage import atomic_write
+    from model.analysis import analyze
+    from model.simulation import simulate
+
+    progress = JobProgress(job_id)
+    fault = params.get("fault") or {}
+    faults = {int(fault.get("planet", 1)): float(fault.get("degree_percent", 0.0))}
+    try:
+        result = simulate(params["gearbox_resolved"], speed_rpm=params["speed_rpm"], power_kw=params.get("power_kw"),
+                          faults=faults, fs_hz=params["fs_hz"], duration_s=params["duration_s"], progress=progress)
+    except Cancelled:
+        return {"cancelled": True}
+    outputs = set(params.get("outputs") or ["spectrum"])
+    doc: dict[str, Any] = {"summary": result.summary()}
+    if outputs & {"spectrum", "envelope"}:
+        from model.parameters import resolve_gearbox
+
+        box = resolve_gearbox(params["gearbox_resolved"])
+        try:
+            analysis = analyze(result.sensor_acceleration, result.fs_hz, box, speed_rpm=params["speed_rpm"],
+                               power_kw=params.get("power_kw"))
+            spectra = {"spectrum": analysis.spectrum, "envelope": analysis.envelope}
+            doc["features"] = analysis.features
+        except InputError:
+            # too short for the line analysis (fewer than five turns): plain spectra
+            from model.spectra import amplitude_spectrum, envelope_spectrum
+
+            spectra = {"spectrum": amplitude_spectrum(result.sensor_acceleration, result.fs_hz),
+                       "envelope": envelope_spectrum(result.sensor_acceleration, result.fs_hz)}
+        fmax = params.get("fmax_hz")
+        for name in ("spectrum", "envelope"):
+            if name in outputs:
+                freqs, amp = spectra[name]
+                if fmax is not None:
+                    keep = freqs <= fmax
+                    freqs, amp = freqs[keep], amp[keep]
+                doc[name] = {"frequency_hz": freqs.tolist(), "amplitude": amp.tolist()}
+    if "support_stiffness" in outputs:
+        doc["support_stiffness"] = {"planet": list(range(1, len(result.static.support_stiffness) + 1)),
+                                    "static_n_per_m": result.static.support_stiffness.tolist(),
+                                    "mean_n_per_m": result.support_stiffness.tolist()}
+    folder = _STATE["data_dir"] / "simulations"
+    folder.mkdir(parents=True, exist_ok=True)
+    buf = _npy_bytes(result.sensor_acceleration)
+    atomic_write(folder / f"{simulation_id}.npy", buf)
+    atomic_write(folder / f"{simulation_id}.json", json.dumps(jsonable(doc), allow_nan=False).encode())
+    return jsonable(doc["summary"])
+
+
+def _npy_bytes(samples: np.ndarray) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(samples, dtype=np.float64), allow_pickle=False)
+    return buf.getvalue()
