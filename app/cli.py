@@ -3,8 +3,9 @@
 Subcommands: ``simulate`` (a reference record from the embedded joint model),
 ``analyze`` (spectra, envelope and the planetary line features of a record),
 ``diagnose`` (the looseness severity of a record against simulated templates),
-``templates build`` (a template bank ahead of time), ``keys create|list|revoke``
-(the service's API keys, in ``PLANETSCOPE_API_KEYS_FILE``).
+``templates build`` (a template bank ahead of time), ``serve`` (the HTTP
+service), ``keys create|list|revoke`` (the service's API keys, in
+``PLANETSCOPE_API_KEYS_FILE``).
 """
 
 from __future__ import annotations
@@ -251,6 +252,33 @@ def _cmd_keys_revoke(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from app import logs
+    from app.auth import is_loopback
+    from app.main import create_app
+    from app.settings import Settings
+
+    try:
+        settings = Settings()
+    except ValueError as exc:
+        print(f"error: settings: {exc}", file=sys.stderr)
+        return 2
+    if settings.api_keys_file is None and not is_loopback(args.host):
+        print(f"error: --host {args.host}: the service has no API keys (PLANETSCOPE_API_KEYS_FILE is unset) and "
+              "serves only a loopback address without them; create keys with 'planetscope keys create' and set "
+              "PLANETSCOPE_API_KEYS_FILE, or bind 127.0.0.1", file=sys.stderr)
+        return 2
+    logs.configure(settings.log_level)
+    if settings.api_keys_file is None:
+        print(f"planetscope: no API keys configured; serving without authentication on {args.host} (loopback only)",
+              file=sys.stderr)
+    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_config=None, access_log=False,
+                timeout_graceful_shutdown=args.graceful_timeout_s, server_header=False)
+    return 0
+
+
 def _add_record_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("record", help="the record file (csv, npy, wav, f32le, json, uff, tdms)")
     parser.add_argument("--format", default=None, help="the file's format when its name does not tell")
@@ -306,6 +334,15 @@ def build_parser() -> argparse.ArgumentParser:
                        help="fault degrees [%%] (default 0 10 ... 90)")
     build.add_argument("--gearbox", default="paper-2mw", help="preset name or FILE.json (default paper-2mw)")
     build.set_defaults(func=_cmd_templates_build)
+    serve = sub.add_parser("serve", help="start the HTTP service (API.md)",
+                           description="Start the REST service. Settings come from PLANETSCOPE_* variables: "
+                                       "PLANETSCOPE_DATA_DIR (default ./data), PLANETSCOPE_DATABASE_URL, "
+                                       "PLANETSCOPE_API_KEYS_FILE, PLANETSCOPE_WORKERS, PLANETSCOPE_MAX_UPLOAD_MB.")
+    serve.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
+    serve.add_argument("--port", type=int, default=8000, help="TCP port (default 8000)")
+    serve.add_argument("--graceful-timeout-s", type=float, default=30.0,
+                       help="on SIGTERM, how long in-flight requests may finish [s] (default 30)")
+    serve.set_defaults(func=_cmd_serve)
     keys = sub.add_parser("keys", help="API keys of the service (PLANETSCOPE_API_KEYS_FILE)")
     ksub = keys.add_subparsers(dest="keys_command", required=True)
     create = ksub.add_parser("create", help="add a key and print it once")

@@ -25,3 +25,9 @@ def bank_12rpm(template_data_dir):
 
     return build_bank("paper-2mw", 12.0, 2000.0, fs_hz=5120.0, duration_s=30.0,
                       cache=TemplateCache(template_data_dir / "templates"))
+
+
+# ---------------------------------------------------------------- the service
+from pg_server import fresh_postgres_url, postgres_url  # noqa: E402,F401  (fixtures)
+from service_support import (make_service, record_bytes, warm_data_dir,  # noqa: E402,F401  (fixtures)
+                             wait_ready)
