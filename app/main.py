@@ -211,6 +211,24 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(diagnoses.router)
     app.include_router(reference.router)
     app.include_router(jobs.router)
+
+    def openapi() -> dict[str, Any]:
+        """The generated document, with the Bearer scheme on every /v1 operation."""
+        if app.openapi_schema is None:
+            from fastapi.openapi.utils import get_openapi
+
+            doc = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
+            doc.setdefault("components", {})["securitySchemes"] = {
+                "bearer": {"type": "http", "scheme": "bearer",
+                           "description": "an API key from `planetscope keys create`"}}
+            for path, operations in doc["paths"].items():
+                if path.startswith("/v1/"):
+                    for operation in operations.values():
+                        operation["security"] = [{"bearer": []}]
+            app.openapi_schema = doc
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]
     return app
 
 

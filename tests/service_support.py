@@ -57,6 +57,25 @@ def wait_ready(client: Any, timeout_s: float = 120.0) -> dict[str, Any]:
         time.sleep(0.2)
 
 
+@contextlib.contextmanager
+def start_service(data_dir: Path, *, warm_from: Path | None = None, client_host: str = "127.0.0.1",
+                  **overrides: Any) -> Iterator[Any]:
+    """A started TestClient on ``data_dir`` (templates copied from ``warm_from`` when given and absent)."""
+    from fastapi.testclient import TestClient
+
+    from app.main import create_app
+    from app.settings import Settings
+
+    data_dir = Path(data_dir)
+    if warm_from is not None and not (data_dir / "templates").exists():
+        shutil.copytree(Path(warm_from) / "templates", data_dir / "templates")
+    settings = Settings(data_dir=data_dir, **{"workers": 2, **overrides})
+    app = create_app(settings)
+    with TestClient(app, client=(client_host, 50000)) as client:
+        client.settings = settings
+        yield client
+
+
 @pytest.fixture
 def make_service(tmp_path, warm_data_dir):
     """``make_service(warm=True, **settings)``: a context manager yielding a started TestClient.
@@ -65,21 +84,10 @@ def make_service(tmp_path, warm_data_dir):
     ``data_dir`` may be given to restart a service on the same data.
     """
 
-    @contextlib.contextmanager
-    def factory(*, warm: bool = True, client_host: str = "127.0.0.1", **overrides: Any) -> Iterator[Any]:
-        from fastapi.testclient import TestClient
-
-        from app.main import create_app
-        from app.settings import Settings
-
+    def factory(*, warm: bool = True, client_host: str = "127.0.0.1", **overrides: Any) -> Any:
         data_dir = Path(overrides.pop("data_dir", tmp_path / "data"))
-        if warm and not (data_dir / "templates").exists():
-            shutil.copytree(warm_data_dir / "templates", data_dir / "templates")
-        settings = Settings(data_dir=data_dir, **{"workers": 2, **overrides})
-        app = create_app(settings)
-        with TestClient(app, client=(client_host, 50000)) as client:
-            client.settings = settings
-            yield client
+        return start_service(data_dir, warm_from=warm_data_dir if warm else None, client_host=client_host,
+                             **overrides)
 
     return factory
 
