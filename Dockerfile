@@ -1,6 +1,7 @@
-# planetscope: condition monitoring of planetary gearboxes.
-# Until the service lands (issue: REST service) the image runs the simulator;
-# the default command then becomes `planetscope serve --host 0.0.0.0`.
+# planetscope: condition monitoring of planetary gearboxes, as a REST service.
+# Binding 0.0.0.0 needs API keys: mount a keys file and set PLANETSCOPE_API_KEYS_FILE
+# (planetscope keys create ...); without it the service refuses to start on a
+# non-loopback address.
 FROM python:3.11-slim
 ENV PYTHONDONTWRITEBYTECODE=1 PIP_NO_CACHE_DIR=1 \
     NUMBA_CACHE_DIR=/var/cache/planetscope/numba PLANETSCOPE_DATA_DIR=/data
@@ -14,5 +15,9 @@ USER planetscope
 # compile the kernel once at build time so a container start does not pay for it
 RUN planetscope simulate --degree-percent 0 --duration-s 0.5 --out /tmp/warm.npy
 VOLUME /data
+EXPOSE 8000
+STOPSIGNAL SIGTERM
+HEALTHCHECK --interval=30s --timeout=5s --start-period=30s \
+    CMD python -c "import urllib.request,sys; sys.exit(urllib.request.urlopen('http://127.0.0.1:8000/healthz').status != 200)"
 ENTRYPOINT ["planetscope"]
-CMD ["simulate", "--degree-percent", "40", "--out", "/data/sim.npy", "--summary"]
+CMD ["serve", "--host", "0.0.0.0", "--port", "8000"]
