@@ -15,11 +15,10 @@ import time
 import uuid
 from typing import Any, AsyncIterator
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, HTTPException, Request
 from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from sqlalchemy import func, select, text
-from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app import logs, problems
 from app.auth import Authenticator
@@ -48,7 +47,9 @@ _REQUEST_ID = re.compile(r"^[A-Za-z0-9._:-]{1,128}$")
 JSON_CONTENT = ("application/json", "application/problem+json")
 
 
-class BodyTooLarge(StarletteHTTPException):
+class BodyTooLarge(HTTPException):
+    """Raised from inside the body stream; FastAPI passes HTTPException through its body parsing untouched."""
+
     def __init__(self, limit: int):
         super().__init__(413, f"the body is over the limit of {limit} bytes "
                               f"({limit / 2**20:.3g} MiB); see PLANETSCOPE_MAX_UPLOAD_MB / PLANETSCOPE_MAX_JSON_KB")
@@ -92,9 +93,7 @@ class LimitsMiddleware:
             elif not upload and ctype not in JSON_CONTENT:
                 problem = Problem(415, f"send application/json, not {ctype or 'no content type'}")
         if problem is not None:
-            request = Request(scope)
-            request.state.request_id = scope.get("state", {}).get("request_id")
-            response = problem_response(request, problem)
+            response = problem_response(Request(scope), problem)
             await response(scope, receive, send)
             return
         received = 0
@@ -153,6 +152,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.auth = Authenticator(settings.api_keys_file, settings.rate_limit_per_minute, settings.rate_burst)
     app.state.records = RecordStore(settings.records_dir)
     problems.install(app)
+    # added first, so it runs inside `observe`: its 413/415 answers are logged and counted too
+    app.add_middleware(LimitsMiddleware, settings=settings)
 
     @app.middleware("http")
     async def observe(request: Request, call_next: Any) -> Response:
@@ -179,8 +180,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                    "client": request.client.host if request.client else None})
         logs.request_id.reset(token)
         return response
-
-    app.add_middleware(LimitsMiddleware, settings=settings)
 
     @app.get("/healthz", response_model=Health, tags=["operations"], summary="the process serves")
     def healthz() -> Health:

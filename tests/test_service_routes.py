@@ -339,3 +339,17 @@ def test_problem_types_are_served(client):
     doc = client.get("/problems/invalid-record").json()
     assert doc["type"] == "/problems/invalid-record" and doc["description"]
     assert_problem(client.get("/problems/unknown"), 404)
+
+
+def test_a_body_without_length_is_cut_at_the_limit(client):
+    """A streamed (chunked) upload is counted as it arrives: 413 once past the limit, whatever it claims."""
+    def body():
+        yield (b'--b\r\nContent-Disposition: form-data; name="metadata"\r\n\r\n{}\r\n--b\r\n'
+               b'Content-Disposition: form-data; name="record"; filename="r.f32le"\r\n\r\n')
+        for _ in range(12):                      # 12 MiB against the 8 MiB (+1 MiB framing) limit
+            yield b"\0" * 2**20
+        yield b"\r\n--b--\r\n"
+
+    answer = client.post("/v1/diagnoses", content=body(), headers={"content-type": "multipart/form-data; boundary=b"})
+    doc = assert_problem(answer, 413)
+    assert doc["request_id"] == answer.headers["x-request-id"]
