@@ -418,14 +418,7 @@ class JobRunner:
             if job is None or job.status not in ACTIVE:
                 return
             job.status, job.error, job.finished_at = "failed", error, utcnow()
-            if job.kind == "diagnosis":
-                row = session.get(DiagnosisRow, job.params.get("diagnosis_id"))
-                if row is not None and row.status == "pending":
-                    row.status, row.error = "failed", error
-            elif job.kind == "simulation":
-                sim = session.get(SimulationRow, job.params.get("simulation_id"))
-                if sim is not None and sim.status == "pending":
-                    sim.status, sim.error = "failed", error
+            _fail_subject(session, job, error)
             # diagnoses waiting on a failed template job fail with it
             for waiting in session.scalars(select(JobRow).where(JobRow.depends_on == job_id,
                                                                 JobRow.status == "running")).all():
@@ -462,16 +455,21 @@ class JobRunner:
             if job.status in ACTIVE:
                 error = {"title": "cancelled", "detail": "the job was cancelled by a client"}
                 job.status, job.finished_at, job.error = "cancelled", utcnow(), error
-                if job.kind == "diagnosis":
-                    row = session.get(DiagnosisRow, job.params.get("diagnosis_id"))
-                    if row is not None and row.status == "pending":
-                        row.status, row.error = "failed", error
-                elif job.kind == "simulation":
-                    sim = session.get(SimulationRow, job.params.get("simulation_id"))
-                    if sim is not None and sim.status == "pending":
-                        sim.status, sim.error = "failed", error
+                _fail_subject(session, job, error)
                 session.commit()
             return job.status, job.kind
+
+
+def _fail_subject(session: Any, job: JobRow, error: dict[str, Any]) -> None:
+    """Mark the diagnosis or simulation a job was making as failed (if it is still pending)."""
+    if job.kind == "diagnosis":
+        subject = session.get(DiagnosisRow, job.params.get("diagnosis_id"))
+    elif job.kind == "simulation":
+        subject = session.get(SimulationRow, job.params.get("simulation_id"))
+    else:
+        return
+    if subject is not None and subject.status == "pending":
+        subject.status, subject.error = "failed", error
 
 
 def index_bank(sessionmaker: Any, bank: Any) -> None:

@@ -104,3 +104,11 @@ def decode_cursor(cursor: str) -> dict[str, Any]:
     except (ValueError, UnicodeDecodeError):
         raise field_problem("cursor", "not a cursor this service gave; pass next_cursor unchanged",
                             prefix=("query",)) from None
+
+
+def page(rows: list, limit: int, cursor_of: Callable[[Any], dict[str, Any]]) -> tuple[list, str | None]:
+    """The first ``limit`` of ``limit + 1`` fetched rows, and the cursor of the next page (None on the last)."""
+    if len(rows) > limit:
+        rows = rows[:limit]
+        return rows, encode_cursor(cursor_of(rows[-1]))
+    return rows, None

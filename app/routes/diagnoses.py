@@ -20,7 +20,7 @@ from app.auth import Principal, scope
 from app.db import DiagnosisRow, JobRow, RecordRow, utcnow
 from app.jobs import new_id
 from app.problems import Problem, field_problem
-from app.routes.common import (PROBLEM_RESPONSES, decode_cursor, encode_cursor, in_db, json_response,
+from app.routes.common import (PROBLEM_RESPONSES, decode_cursor, in_db, json_response, page,
                                resolve_gearbox_field, wants_png)
 from app.schemas import (Accepted, AssetList, Diagnosis, DiagnosisList, DiagnosisMetadata, Spectrum, Trend)
 from model.errors import InputError
@@ -270,12 +270,9 @@ def _list(session: Any, principal: Principal, asset_id: str | None, since: dt.da
             raise field_problem("cursor", "not a cursor this service gave", prefix=("query",)) from None
         query = query.where(or_(DiagnosisRow.measured_at < at,
                                 and_(DiagnosisRow.measured_at == at, DiagnosisRow.id < last)))
-    rows = session.scalars(query.order_by(DiagnosisRow.measured_at.desc(), DiagnosisRow.id.desc())
-                           .limit(limit + 1)).all()
-    next_cursor = None
-    if len(rows) > limit:
-        rows = rows[:limit]
-        next_cursor = encode_cursor({"m": rows[-1].measured_at.isoformat(), "i": rows[-1].id})
+    rows, next_cursor = page(session.scalars(query.order_by(DiagnosisRow.measured_at.desc(), DiagnosisRow.id.desc())
+                                             .limit(limit + 1)).all(), limit,
+                             lambda r: {"m": r.measured_at.isoformat(), "i": r.id})
     return [diagnosis_document(r) for r in rows], next_cursor
 
 
@@ -430,11 +427,8 @@ def _assets(session: Any, principal: Principal, limit: int, after: str | None) -
         latest = latest.where(DiagnosisRow.asset_id.in_(principal.assets))
     if after is not None:
         latest = latest.where(DiagnosisRow.asset_id > after)
-    groups = session.execute(latest.order_by(DiagnosisRow.asset_id).limit(limit + 1)).all()
-    next_cursor = None
-    if len(groups) > limit:
-        groups = groups[:limit]
-        next_cursor = encode_cursor({"a": groups[-1].asset_id})
+    groups, next_cursor = page(session.execute(latest.order_by(DiagnosisRow.asset_id).limit(limit + 1)).all(), limit,
+                               lambda g: {"a": g.asset_id})
     items = []
     for group in groups:
         row = session.scalars(select(DiagnosisRow).where(DiagnosisRow.asset_id == group.asset_id)

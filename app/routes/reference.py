@@ -15,8 +15,7 @@ from app.auth import Principal, scope
 from app.db import JobRow, SimulationRow, TemplateSetRow
 from app.jobs import ACTIVE, new_id
 from app.problems import Problem, field_problem
-from app.routes.common import PROBLEM_RESPONSES, decode_cursor, encode_cursor, in_db, json_response, \
-    resolve_gearbox_field
+from app.routes.common import PROBLEM_RESPONSES, decode_cursor, in_db, json_response, page, resolve_gearbox_field
 from app.schemas import (Accepted, Kinematics, KinematicsRequest, PresetList, Simulation, SimulationRequest,
                          TemplateRequest, TemplateSet, TemplateSetList)
 from model.errors import InputError
@@ -247,11 +246,8 @@ def _list_templates(session: Any, gearbox: str | None, speed_rpm: float | None, 
         query = query.where(TemplateSetRow.speed_rpm.between(speed_rpm - tolerance, speed_rpm + tolerance))
     if after is not None:
         query = query.where(TemplateSetRow.id > after)
-    rows = session.scalars(query.order_by(TemplateSetRow.id).limit(limit + 1)).all()
-    next_cursor = None
-    if len(rows) > limit:
-        rows = rows[:limit]
-        next_cursor = encode_cursor({"t": rows[-1].id})
+    rows, next_cursor = page(session.scalars(query.order_by(TemplateSetRow.id).limit(limit + 1)).all(), limit,
+                             lambda r: {"t": r.id})
     return [template_document(r) for r in rows], next_cursor
 
 
