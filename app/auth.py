@@ -112,6 +112,16 @@ class Authenticator:
         except KeyStoreError as exc:
             return exc.message
 
+    def admit(self, request: Request) -> Principal:
+        """Authenticate and take one request from the key's rate; the caller, or a Problem (401/403/429)."""
+        principal = self.authenticate(request)
+        request.state.principal = principal
+        wait = self.bucket.take(principal.name)
+        if wait > 0:
+            raise Problem(429, f"more than the key's rate of requests; retry in {wait:.2f} s",
+                          headers={"Retry-After": str(max(1, math.ceil(wait)))})
+        return principal
+
     def authenticate(self, request: Request) -> Principal:
         if self.store is None:
             client = request.client.host if request.client else None
@@ -142,24 +152,24 @@ class Authenticator:
         return Principal(name=found.name, scopes=tuple(found.scopes), assets=tuple(found.assets))
 
 
-def require(scope: str) -> Callable[..., Principal]:
-    """A dependency: the caller, who must hold ``scope`` (admin holds every scope), within the rate."""
+def require(scope: str | None) -> Callable[..., Principal]:
+    """A dependency: the caller, who must hold ``scope`` (admin holds every scope; None: any valid key).
+
+    The caller was authenticated, and its rate taken, by :class:`AccessMiddleware` before the body
+    was read; this only checks the scope.
+    """
 
     def dependency(request: Request) -> Principal:
-        auth: Authenticator = request.app.state.auth
-        principal = auth.authenticate(request)
-        request.state.principal = principal
-        if not principal.has_scope(scope):
+        principal = getattr(request.state, "principal", None)
+        if principal is None:                    # an app mounted without the middleware
+            principal = request.app.state.auth.admit(request)
+        if scope is not None and not principal.has_scope(scope):
             raise Problem(403, f"the key {principal.name!r} lacks the {scope!r} scope this route needs")
-        wait = auth.bucket.take(principal.name)
-        if wait > 0:
-            raise Problem(429, f"more than the key's rate of requests; retry in {wait:.2f} s",
-                          headers={"Retry-After": str(max(1, math.ceil(wait)))})
         return principal
 
-    dependency.__name__ = f"require_{scope}"
+    dependency.__name__ = f"require_{scope or 'key'}"
     return dependency
 
 
-def scope(name: str) -> Any:
+def scope(name: str | None) -> Any:
     return Depends(require(name))

@@ -85,10 +85,16 @@ class KeyStore:
 
     def load(self) -> list[ApiKey]:
         try:
-            doc = json.loads(self.path.read_text())
+            text = self.path.read_text()
         except FileNotFoundError:
             return []
-        except (OSError, ValueError) as exc:
+        except OSError as exc:
+            raise KeyStoreError("PLANETSCOPE_API_KEYS_FILE", f"{self.path} cannot be read: {exc}") from None
+        if not text.strip():
+            return []                    # an empty file is a file with no keys
+        try:
+            doc = json.loads(text)
+        except ValueError as exc:
             raise KeyStoreError("PLANETSCOPE_API_KEYS_FILE", f"{self.path} is not a readable keys file: {exc}") from None
         if not isinstance(doc, dict) or not isinstance(doc.get("keys"), list):
             raise KeyStoreError("PLANETSCOPE_API_KEYS_FILE", f"{self.path} must hold an object with a 'keys' list")

@@ -59,12 +59,14 @@ def _upload_route(method: str, path: str) -> bool:
     return method == "POST" and path.rstrip("/") == "/v1/diagnoses"
 
 
-class LimitsMiddleware:
-    """Pure ASGI: refuse bodies over their limit (by Content-Length, and while streaming) and wrong content types."""
+class AccessMiddleware:
+    """Pure ASGI, before any body is read: the caller's key and rate (``/v1``), then the body's size (by
+    Content-Length, and while streaming) and content type."""
 
-    def __init__(self, app: Any, settings: Settings):
+    def __init__(self, app: Any, settings: Settings, auth: Authenticator):
         self.app = app
         self.settings = settings
+        self.auth = auth
 
     async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
         if scope["type"] != "http":
@@ -75,8 +77,14 @@ class LimitsMiddleware:
         limit = self.settings.max_upload_bytes + 2**20 if upload else self.settings.max_json_bytes
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
         problem = None
+        if path.startswith("/v1/") or path == "/v1":
+            # who asks is settled before the body is read: an unknown client cannot make us parse an upload
+            try:
+                self.auth.admit(Request(scope))
+            except Problem as refused:
+                problem = refused
         length = headers.get("content-length")
-        if length is not None:
+        if problem is None and length is not None:
             if not length.isdigit():
                 problem = Problem(400, "Content-Length is not a number")
             elif int(length) > limit:
@@ -152,8 +160,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.auth = Authenticator(settings.api_keys_file, settings.rate_limit_per_minute, settings.rate_burst)
     app.state.records = RecordStore(settings.records_dir)
     problems.install(app)
-    # added first, so it runs inside `observe`: its 413/415 answers are logged and counted too
-    app.add_middleware(LimitsMiddleware, settings=settings)
+    # added first, so it runs inside `observe`: its 401/413/415 answers are logged and counted too
+    app.add_middleware(AccessMiddleware, settings=settings, auth=app.state.auth)
 
     @app.middleware("http")
     async def observe(request: Request, call_next: Any) -> Response:

@@ -35,25 +35,33 @@ def _load(session: Any, job_id: str) -> tuple[JobRow | None, JobRow | None]:
     return job, waiting_on
 
 
+def _creator(principal: Principal, job: JobRow) -> bool:
+    return principal.anonymous or principal.has_scope("admin") or job.owner == principal.name
+
+
 async def _visible(request: Request, principal: Principal, job_id: str) -> tuple[JobRow, JobRow | None]:
+    """The job, for a key that may read it: ``read`` within its assets, or the key that created it."""
     job, waiting_on = await in_db(request, _load, job_id)
     if job is None:
         raise Problem(404, f"no job {job_id!r}")
+    if not (principal.has_scope("read") or _creator(principal, job)):
+        raise Problem(403, f"the key {principal.name!r} needs the 'read' scope, or to have started the job")
     principal.check_asset(job.asset_id)
     return job, waiting_on
 
 
-@router.get("/jobs/{job_id}", response_model=Job, summary="a job's status and progress", responses=PROBLEM_RESPONSES)
-async def get_job(request: Request, job_id: str, principal: Principal = scope("read")) -> Response:
+@router.get("/jobs/{job_id}", response_model=Job, summary="a job's status and progress (read scope, or its creator)",
+            responses=PROBLEM_RESPONSES)
+async def get_job(request: Request, job_id: str, principal: Principal = scope(None)) -> Response:
     job, waiting_on = await _visible(request, principal, job_id)
     return json_response(job_document(job, waiting_on))
 
 
 @router.delete("/jobs/{job_id}", response_model=Job, summary="cancel a job (its creator or an admin key)",
                responses=PROBLEM_RESPONSES)
-async def cancel_job(request: Request, job_id: str, principal: Principal = scope("read")) -> Response:
+async def cancel_job(request: Request, job_id: str, principal: Principal = scope(None)) -> Response:
     job, _ = await _visible(request, principal, job_id)
-    if not (principal.anonymous or principal.has_scope("admin") or job.owner == principal.name):
+    if not _creator(principal, job):
         raise Problem(403, f"only the key that started job {job_id!r}, or an admin key, may cancel it")
     await request.app.state.runner.cancel(job_id)
     job, waiting_on = await in_db(request, _load, job_id)
