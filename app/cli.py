@@ -274,6 +274,11 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     if settings.api_keys_file is None:
         print(f"planetscope: no API keys configured; serving without authentication on {args.host} (loopback only)",
               file=sys.stderr)
+    import signal
+
+    # uvicorn re-raises the SIGTERM it handled once its graceful shutdown is done; exit 0 instead, so that
+    # interpreter clean-up (the worker pool's semaphores) runs and supervisors see a clean stop
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     uvicorn.run(create_app(settings), host=args.host, port=args.port, log_config=None, access_log=False,
                 timeout_graceful_shutdown=args.graceful_timeout_s, server_header=False)
     return 0

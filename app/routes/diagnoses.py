@@ -127,8 +127,11 @@ def _accept(session: Any, *, owner: str, idempotency_key: str | None, dedup: str
     if found is not None:
         return found, False
     if session.get(RecordRow, sha) is None:
-        session.add(RecordRow(sha256=sha, size_bytes=size))
-        session.flush()                         # the record row first: the diagnosis references it
+        try:
+            with session.begin_nested():       # a concurrent post of the same content may insert it first
+                session.add(RecordRow(sha256=sha, size_bytes=size))
+        except IntegrityError:
+            pass                               # it exists now; the diagnosis can reference it
     diagnosis_id, job_id = new_id("dg"), new_id("job")
     row = DiagnosisRow(id=diagnosis_id, asset_id=asset_id, measured_at=measured_at, received_at=utcnow(),
                        status="pending", record_sha256=sha, record_info=record_info, request_metadata=meta,
@@ -212,14 +215,20 @@ async def post_diagnosis(
                                           f" at {meta.speed_rpm:g} rpm); the fault lines need at least 5: record at "
                                           f"least {300.0 / meta.speed_rpm:.1f} s", prefix=("body",),
                                 slug="invalid-record")
-    sha = await asyncio.to_thread(request.app.state.records.put, data)
+    sha = hashlib.sha256(data).hexdigest()
+    dedup = _dedup_key(meta.asset_id, meta.measured_at, sha)
+    # a repeat, or a 409, is answered before anything is written
+    earlier = await in_db(request, _existing, principal.name, idempotency_key, dedup)
+    if earlier is not None:
+        return json_response(diagnosis_document(earlier), 200, {"Location": f"/v1/diagnoses/{earlier.id}"})
+    await asyncio.to_thread(request.app.state.records.put, data)
     stored_meta = {**meta.model_dump(mode="json", exclude={"asset_id", "measured_at"}),
                    "filename": record.filename, "format": parsed.format, "channel": parsed.channel,
                    "fs_hz": parsed.fs_hz, "gearbox_resolved": gearbox.to_dict()}
     record_info = {"samples": int(parsed.samples.size), "fs_hz": parsed.fs_hz, "duration_s": parsed.duration_s,
                    "sha256": sha, "format": parsed.format, "channel": parsed.channel}
     row, created = await in_db(request, lambda s: _accept(
-        s, owner=principal.name, idempotency_key=idempotency_key, dedup=_dedup_key(meta.asset_id, meta.measured_at, sha),
+        s, owner=principal.name, idempotency_key=idempotency_key, dedup=dedup,
         sha=sha, size=len(data), meta=stored_meta, record_info=record_info, asset_id=meta.asset_id,
         measured_at=meta.measured_at))
     location = {"Location": f"/v1/diagnoses/{row.id}"}

@@ -1,0 +1,227 @@
+"""End to end: a real ``planetscope serve`` process over a socket.
+
+Start it with keys and a warm template cache, post an f32le record (202: the
+synchronous budget is 0), follow its job to done, read the diagnosis, compare
+the served OpenAPI document with the committed one, stop it with SIGTERM (exit
+0), start it again on the same data and read the same diagnosis. The logs on
+stderr are JSON lines with request ids and never the API key. And
+``serve --host 0.0.0.0`` without keys refuses at once (exit 2).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+OPENAPI = ROOT / "openapi" / "openapi.json"
+READY_TIMEOUT_S = 60.0
+STOP_TIMEOUT_S = 30.0
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def serve_command(host: str, port: int) -> list[str]:
+    return [sys.executable, "-m", "app.cli", "serve", "--host", host, "--port", str(port)]
+
+
+class Server:
+    """One ``planetscope serve`` process; stderr goes to a file (a pipe could fill and block it)."""
+
+    def __init__(self, env: dict[str, str], log_path: Path, host: str = "127.0.0.1"):
+        self.port = free_port()
+        self.base_url = f"http://{host}:{self.port}"
+        self.log_path = log_path
+        self._log = open(log_path, "ab")
+        self.proc = subprocess.Popen(serve_command(host, self.port), env=env, cwd=ROOT, stdin=subprocess.DEVNULL,
+                                     stdout=self._log, stderr=self._log, start_new_session=True)
+
+    def wait_ready(self, client: httpx.Client, timeout_s: float = READY_TIMEOUT_S) -> dict:
+        deadline = time.monotonic() + timeout_s
+        last = None
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise AssertionError(f"serve exited with {self.proc.returncode} before it was ready:\n{self.log()}")
+            try:
+                answer = client.get(f"{self.base_url}/readyz", timeout=5)
+                last = answer.json()
+                if answer.status_code == 200:
+                    return last
+            except httpx.TransportError as exc:
+                last = repr(exc)
+            time.sleep(0.25)
+        raise AssertionError(f"/readyz not 200 within {timeout_s:.0f} s (last: {last}):\n{self.log()}")
+
+    def terminate(self, timeout_s: float = STOP_TIMEOUT_S) -> tuple[int | None, float]:
+        """SIGTERM; (exit code or None if it did not exit in time, seconds taken)."""
+        started = time.monotonic()
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            code = self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            code = None
+        return code, time.monotonic() - started
+
+    def kill(self) -> None:
+        """Make sure nothing of it is left: the process and anything in its session (the worker pool)."""
+        if self.proc.poll() is None:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            self.proc.wait(10)
+        else:
+            try:
+                os.killpg(self.proc.pid, signal.SIGKILL)   # stray workers of an exited server
+            except (ProcessLookupError, PermissionError):
+                pass
+        self._log.close()
+
+    def log(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")[-6000:]
+
+
+@pytest.fixture
+def service_env(tmp_path, warm_data_dir):
+    """(env, api key): a data dir with the warm templates, 2 workers, sync budget 0, a keys file."""
+    from app.keys import KeyStore
+
+    data_dir = tmp_path / "data"
+    shutil.copytree(warm_data_dir / "templates", data_dir / "templates")
+    keys_file = tmp_path / "keys.json"
+    key = KeyStore(keys_file).create("e2e", ["ingest", "read"], ["*"])
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PLANETSCOPE_")}
+    env.update({"PLANETSCOPE_DATA_DIR": str(data_dir), "PLANETSCOPE_WORKERS": "2",
+                "PLANETSCOPE_SYNC_BUDGET_S": "0", "PLANETSCOPE_API_KEYS_FILE": str(keys_file),
+                "PYTHONUNBUFFERED": "1"})
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
+    return env, key
+
+
+@pytest.fixture
+def servers():
+    """Start servers through this list's ``start``; every one is killed at teardown."""
+    started: list[Server] = []
+
+    class Starter:
+        def start(self, env: dict[str, str], log_path: Path, host: str = "127.0.0.1") -> Server:
+            server = Server(env, log_path, host)
+            started.append(server)
+            return server
+
+    yield Starter()
+    for server in started:
+        server.kill()
+
+
+def check_log(text: str, key: str) -> int:
+    """Every stderr line is a JSON object; request lines have a request_id; the key never appears."""
+    assert key not in text, "the API key appears in the service's stderr"
+    requests = 0
+    for line in text.splitlines():
+        if not line.strip():
+            continue
+        try:
+            doc = json.loads(line)
+        except ValueError:
+            raise AssertionError(f"a stderr line is not JSON: {line!r}") from None
+        assert isinstance(doc, dict), line
+        assert {"time", "level", "logger", "message"} <= set(doc), line
+        if doc["message"] == "request":
+            requests += 1
+            assert doc.get("request_id"), line
+            assert {"method", "route", "status", "duration_ms"} <= set(doc), line
+    return requests
+
+
+def test_serve_post_poll_restart(service_env, servers, record_bytes, tmp_path):
+    env, key = service_env
+    auth = {"Authorization": f"Bearer {key}"}
+    metadata = {"asset_id": "WTG-07", "measured_at": "2026-12-01T10:00:00Z", "fs_hz": 5120, "speed_rpm": 12}
+
+    with httpx.Client(timeout=30) as client:
+        first = servers.start(env, tmp_path / "serve-1.log")
+        first.wait_ready(client)
+        base = first.base_url
+
+        assert client.get(f"{base}/v1/diagnoses/none").status_code == 401  # keys are enforced
+
+        answer = client.post(f"{base}/v1/diagnoses", headers={**auth, "X-Request-ID": "e2e-post-1"},
+                             files={"record": ("r.f32le", record_bytes["f32le_40"])},
+                             data={"metadata": json.dumps(metadata)})
+        assert answer.status_code == 202, answer.text
+        assert answer.headers["x-request-id"] == "e2e-post-1"
+        accepted = answer.json()
+        assert set(accepted) >= {"job_id", "diagnosis_id", "status_url"}
+        assert accepted["status_url"] == f"/v1/jobs/{accepted['job_id']}"
+
+        deadline = time.monotonic() + 120
+        while True:
+            job = client.get(f"{base}{accepted['status_url']}", headers=auth).json()
+            if job["status"] in ("done", "failed", "cancelled") or time.monotonic() > deadline:
+                break
+            time.sleep(0.2)
+        assert job["status"] == "done", job
+
+        got = client.get(f"{base}/v1/diagnoses/{accepted['diagnosis_id']}", headers=auth)
+        assert got.status_code == 200, got.text
+        diagnosis = got.json()
+        assert diagnosis["status"] == "done"
+        assert diagnosis["record"]["format"] == "f32le"
+        assert diagnosis["operating_point"]["speed_source"] == "metadata"
+        assert 30.0 <= diagnosis["severity"]["degree_percent"] <= 50.0, diagnosis["severity"]
+        assert diagnosis["severity"]["state"] == "watch"
+
+        served = client.get(f"{base}/openapi.json")
+        assert served.status_code == 200
+        assert served.json() == json.loads(OPENAPI.read_text()), \
+            "the served OpenAPI document differs from openapi/openapi.json (python -m app.openapi)"
+
+        code, seconds = first.terminate()
+        assert code == 0, f"serve exited with {code} after SIGTERM ({seconds:.1f} s):\n{first.log()}"
+
+        second = servers.start(env, tmp_path / "serve-2.log")
+        second.wait_ready(client)
+        again = client.get(f"{second.base_url}/v1/diagnoses/{accepted['diagnosis_id']}", headers=auth)
+        assert again.status_code == 200, again.text
+        assert again.json() == diagnosis
+        code, seconds = second.terminate()
+        assert code == 0, f"serve exited with {code} after SIGTERM ({seconds:.1f} s):\n{second.log()}"
+
+    logs = (tmp_path / "serve-1.log").read_text(errors="replace")
+    assert check_log(logs, key) >= 3
+    assert any(json.loads(line).get("request_id") == "e2e-post-1" for line in logs.splitlines() if line.strip())
+    assert check_log((tmp_path / "serve-2.log").read_text(errors="replace"), key) >= 1
+
+
+def test_serve_refuses_public_host_without_keys(service_env, tmp_path):
+    env, _ = service_env
+    env = {k: v for k, v in env.items() if k != "PLANETSCOPE_API_KEYS_FILE"}
+    started = time.monotonic()
+    proc = subprocess.Popen(serve_command("0.0.0.0", free_port()), env=env, cwd=ROOT, stdin=subprocess.DEVNULL,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+    assert proc.returncode == 2, (proc.returncode, out, err)
+    assert time.monotonic() - started < 20
+    assert "PLANETSCOPE_API_KEYS_FILE" in err
+    assert not (tmp_path / "data" / "planetscope.db").exists()  # it refused before touching the data
