@@ -229,9 +229,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 "bearer": {"type": "http", "scheme": "bearer",
                            "description": "an API key from `planetscope keys create`"}}
             for path, operations in doc["paths"].items():
-                if path.startswith("/v1/"):
-                    for operation in operations.values():
+                for operation in operations.values():
+                    if path.startswith("/v1/"):
                         operation["security"] = [{"bearer": []}]
+                    # errors are problem documents: say so in their media type
+                    for code, response in operation.get("responses", {}).items():
+                        content = response.get("content", {})
+                        if code[0] in "45" and "application/json" in content:
+                            content["application/problem+json"] = content.pop("application/json")
+                    operation.get("responses", {}).get("422", {}).setdefault("content", {
+                        "application/problem+json": {"schema": {"$ref": "#/components/schemas/ProblemDetail"}}})
+            schemas = doc["components"].get("schemas", {})
+            for unused in ("HTTPValidationError", "ValidationError"):
+                schemas.pop(unused, None)
             app.openapi_schema = doc
         return app.openapi_schema
 
