@@ -280,7 +280,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     # interpreter clean-up (the worker pool's semaphores) runs and supervisors see a clean stop
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     uvicorn.run(create_app(settings), host=args.host, port=args.port, log_config=None, access_log=False,
-                timeout_graceful_shutdown=args.graceful_timeout_s, server_header=False)
+                timeout_graceful_shutdown=args.graceful_timeout_s, server_header=False,
+                limit_concurrency=settings.max_connections, timeout_keep_alive=5)
     return 0
 
 

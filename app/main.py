@@ -55,6 +55,12 @@ class BodyTooLarge(HTTPException):
                               f"({limit / 2**20:.3g} MiB); see PLANETSCOPE_MAX_UPLOAD_MB / PLANETSCOPE_MAX_JSON_KB")
 
 
+class BodyTimeout(HTTPException):
+    def __init__(self, idle_s: float):
+        super().__init__(408, f"no part of the body arrived for {idle_s:g} s (PLANETSCOPE_BODY_IDLE_TIMEOUT_S); "
+                              "send it at a steady rate")
+
+
 def _upload_route(method: str, path: str) -> bool:
     return method == "POST" and path.rstrip("/") == "/v1/diagnoses"
 
@@ -105,10 +111,15 @@ class AccessMiddleware:
             await response(scope, receive, send)
             return
         received = 0
+        idle = self.settings.body_idle_timeout_s
 
         async def limited_receive() -> dict:
             nonlocal received
-            message = await receive()
+            try:
+                # a client that trickles its body (slowloris) is cut off, not waited for
+                message = await asyncio.wait_for(receive(), idle)
+            except asyncio.TimeoutError:
+                raise BodyTimeout(idle) from None
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
                 if received > limit:

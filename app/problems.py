@@ -30,6 +30,7 @@ PROBLEM_TYPES: dict[str, str] = {
     "not-found": "No such resource (or route).",
     "method-not-allowed": "The route exists but not with this method.",
     "conflict": "The request conflicts with what is stored, e.g. an Idempotency-Key reused with another record.",
+    "request-timeout": "The request body stopped arriving; send it at a steady rate.",
     "payload-too-large": "The body is larger than the service accepts; the limit is in `detail`.",
     "unsupported-media-type": "The body's content type is not one this route reads.",
     "not-acceptable": "The route cannot answer in the media type the Accept header asks for.",
@@ -39,12 +40,13 @@ PROBLEM_TYPES: dict[str, str] = {
 }
 
 _SLUG_BY_STATUS = {400: "invalid-request", 401: "unauthorized", 403: "forbidden", 404: "not-found",
-                   405: "method-not-allowed", 406: "not-acceptable", 409: "conflict", 413: "payload-too-large",
-                   415: "unsupported-media-type", 422: "invalid-request", 429: "too-many-requests",
-                   503: "unavailable"}
+                   405: "method-not-allowed", 406: "not-acceptable", 408: "request-timeout", 409: "conflict",
+                   413: "payload-too-large", 415: "unsupported-media-type", 422: "invalid-request",
+                   429: "too-many-requests", 503: "unavailable"}
 _TITLES = {400: "Bad request", 401: "Unauthorized", 403: "Forbidden", 404: "Not found", 405: "Method not allowed",
-           406: "Not acceptable", 409: "Conflict", 413: "Payload too large", 415: "Unsupported media type",
-           422: "Invalid request", 429: "Too many requests", 500: "Internal error", 503: "Service unavailable"}
+           406: "Not acceptable", 408: "Request timeout", 409: "Conflict", 413: "Payload too large",
+           415: "Unsupported media type", 422: "Invalid request", 429: "Too many requests", 500: "Internal error",
+           503: "Service unavailable"}
 
 
 class Problem(Exception):

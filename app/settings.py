@@ -30,6 +30,9 @@ class Settings(BaseSettings):
     max_duration_s: float = Field(3600.0, gt=0, description="longest record [s]")
     min_fs_hz: float = Field(100.0, gt=0, description="lowest sampling rate accepted [Hz]")
     max_fs_hz: float = Field(100_000.0, gt=0, description="highest sampling rate accepted [Hz]")
+    body_idle_timeout_s: float = Field(30.0, gt=0, le=3600,
+                                       description="longest wait for the next part of a request body [s]")
+    max_connections: int = Field(1000, ge=1, description="open connections served at once (503 beyond)")
     max_simulation_s: float = Field(120.0, gt=0, description="longest simulated record [s]")
     rate_limit_per_minute: float = Field(6000.0, gt=0, description="requests per key per minute (token bucket)")
     rate_burst: float = Field(200.0, ge=1, description="requests a key may send at once before the rate applies")
