@@ -17,11 +17,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import interpolate, signal, stats
+from scipy import interpolate, stats
 
 from .kinematics import kinematics
 from .parameters import Gearbox
-from .spectra import amplitude_spectrum, envelope_spectrum
+from .spectra import amplitude_spectrum, envelope_spectrum, window_of
 from .errors import InputError
 
 #: Bump whenever a change alters features: part of every template-cache key.
@@ -125,13 +125,29 @@ ISO_10816_21_PROVENANCE = ("ISO 10816-21:2015 Annex A (informative) / VDI 3834-1
                            "onshore turbines up to 3 MW; informative zone boundaries, not acceptance limits")
 
 
-def band_rms(x: np.ndarray, fs: float, band_hz: tuple[float, float], quantity: str = "acceleration") -> float:
+def hann_periodogram(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided PSD [unit²/Hz]: Hann window (periodic), constant detrend, density scaling.
+
+    The same numbers as ``scipy.signal.periodogram(x, fs, window="hann", scaling="density")``,
+    computed with one rfft: scipy's path through ``ShortTimeFFT`` sums the window in a Python
+    loop and cost 80 ms per call on a 30 s record.
+    """
+    n = x.size
+    window = window_of("hann", n)
+    spectrum = np.fft.rfft(window * (x - x.mean()))
+    psd = (spectrum.real ** 2 + spectrum.imag ** 2) / (fs * np.dot(window, window))
+    psd[1:-1 if n % 2 == 0 else None] *= 2.0
+    return np.fft.rfftfreq(n, 1.0 / fs), psd
+
+
+def band_rms(x: np.ndarray, fs: float, band_hz: tuple[float, float], quantity: str = "acceleration",
+             periodogram: tuple[np.ndarray, np.ndarray] | None = None) -> float:
     """RMS of the acceleration, or of the velocity integrated from it, in a band [m/s², or mm/s].
 
-    Integrates the periodogram (Hann window, density scaling) over the band;
+    Integrates the periodogram (:func:`hann_periodogram`, or the one given) over the band;
     velocity divides the acceleration PSD by (2π f)².
     """
-    f, psd = signal.periodogram(x, fs, window="hann", scaling="density", detrend="constant")
+    f, psd = periodogram if periodogram is not None else hann_periodogram(x, fs)
     sel = (f >= band_hz[0]) & (f <= band_hz[1])
     if quantity == "velocity":
         psd_sel = psd[sel] / (2 * np.pi * f[sel]) ** 2
@@ -146,10 +162,12 @@ def iso_10816_21(x: np.ndarray, fs: float, duration_s: float) -> dict[str, Any] 
     and its resolution 1/T below its bottom. Returns ``None`` when none is.
     """
     evaluations = []
+    periodogram = None
     for quantity, band, bc, cd, unit in ISO_10816_21_GEARBOX:
         if band[1] >= fs / 2 or 1.0 / duration_s > band[0]:
             continue
-        value = band_rms(x, fs, band, quantity)
+        periodogram = periodogram or hann_periodogram(x, fs)
+        value = band_rms(x, fs, band, quantity, periodogram)
         zone = "A/B" if value < bc else ("C" if value < cd else "D")
         evaluations.append({"quantity": quantity, "band": [band[0], band[1]], "value": value, "unit": unit,
                             "zone": zone, "boundaries": {"B/C": bc, "C/D": cd}})

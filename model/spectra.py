@@ -10,8 +10,22 @@ Conventions (scipy.signal style: data first, then ``fs``):
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from scipy import signal
+
+
+@functools.lru_cache(maxsize=16)
+def window_of(name: str, n: int) -> np.ndarray:
+    """``scipy.signal.get_window(name, n)`` (periodic), computed once per (name, length) and read-only.
+
+    A service analyses records of a handful of lengths; recomputing a 153 600-point
+    Hann window cost 6 ms per spectrum.
+    """
+    w = np.ones(n) if name == "boxcar" else signal.get_window(name, n, fftbins=True)
+    w.setflags(write=False)
+    return w
 
 
 def amplitude_spectrum(x: np.ndarray, fs: float, window: str = "hann") -> tuple[np.ndarray, np.ndarray]:
@@ -22,7 +36,7 @@ def amplitude_spectrum(x: np.ndarray, fs: float, window: str = "hann") -> tuple[
     """
     x = np.asarray(x, dtype=float)
     n = x.size
-    w = signal.get_window(window, n, fftbins=True) if window != "boxcar" else np.ones(n)
+    w = window_of(window, n)
     spec = np.abs(np.fft.rfft(x * w)) * 2.0 / w.sum()
     spec[0] /= 2.0
     if n % 2 == 0:

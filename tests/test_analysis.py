@@ -229,3 +229,17 @@ def test_speed_estimate_survives_spurious_comb_maxima(speed_rpm, degree, power_k
     est = estimate_carrier_speed(x, FS, Gearbox())
     assert est.speed_rpm == pytest.approx(speed_rpm, rel=1e-3)
     assert abs(est.speed_rpm - speed_rpm) <= 3 * est.uncertainty_rpm
+
+
+def test_hann_periodogram_is_scipys():
+    """The one-rfft periodogram behind the ISO 10816-21 bands equals scipy's, for even and odd lengths."""
+    from scipy import signal
+
+    from model.analysis import hann_periodogram
+
+    x = np.random.default_rng(11).normal(size=4097) + 0.3
+    for n in (4096, 4097):
+        f_ref, p_ref = signal.periodogram(x[:n], 5120.0, window="hann", scaling="density", detrend="constant")
+        f, p = hann_periodogram(x[:n], 5120.0)
+        assert np.allclose(f, f_ref, rtol=0, atol=1e-12)
+        assert np.max(np.abs(p - p_ref)) < 1e-12 * p_ref.max()
