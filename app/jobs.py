@@ -175,6 +175,8 @@ class JobRunner:
     # ------------------------------------------------------------ dispatch
     async def _dispatch_loop(self) -> None:
         while not self._stopping:
+            # cleared before the claim, so a wake() that arrives during it is not lost
+            self._wakeup.clear()
             try:
                 free = self.max_inflight - len(self._tasks)
                 claimed = await asyncio.to_thread(self._claim, free) if free > 0 else []
@@ -187,7 +189,6 @@ class JobRunner:
                 raise
             except Exception:  # noqa: BLE001 - the loop must survive a database hiccup
                 log.exception("job dispatch failed; retrying")
-            self._wakeup.clear()
             try:
                 await asyncio.wait_for(self._wakeup.wait(), 1.0)
             except asyncio.TimeoutError:

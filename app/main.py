@@ -28,7 +28,7 @@ from app.metrics import Metrics
 from app.problems import PROBLEM_TYPES, Problem, problem_response
 from app.schemas import Health, ProblemDetail, Readiness
 from app.settings import Settings
-from app.storage import RecordStore
+from app.storage import RecordStore, sweep_temporary
 
 log = logging.getLogger("planetscope.http")
 
@@ -145,6 +145,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         engine = make_engine(settings.sqlalchemy_url)
         sessionmaker = make_sessionmaker(engine)
         app.state.engine, app.state.sessionmaker = engine, sessionmaker
+        swept = await asyncio.to_thread(sweep_temporary, settings.data_dir)
+        if swept:
+            log.info("removed temporary files left by an interrupted write", extra={"files": swept})
         added = await asyncio.to_thread(reindex_cache, sessionmaker, settings.templates_dir)
         if added:
             log.info("indexed template banks found in the cache", extra={"banks": added})

@@ -39,6 +39,25 @@ def atomic_write(path: Path, data: bytes) -> None:
         raise
 
 
+def sweep_temporary(root: Path, max_age_s: float = 3600.0) -> int:
+    """Delete temporary files (``.tmp-*`` of :func:`atomic_write`, ``*.tmp`` of the template cache) older than
+    ``max_age_s`` under ``root``: writes that a crash cut short. Returns how many."""
+    import time
+
+    removed = 0
+    if not Path(root).is_dir():
+        return 0
+    cutoff = time.time() - max_age_s
+    for path in [*Path(root).rglob(".tmp-*"), *Path(root).rglob("*.tmp")]:
+        try:
+            if path.is_file() and path.stat().st_mtime < cutoff:
+                path.unlink()
+                removed += 1
+        except OSError:
+            pass
+    return removed
+
+
 class RecordStore:
     """Raw uploads by SHA-256."""
 
