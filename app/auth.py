@@ -11,6 +11,7 @@ key stops working at once, without a restart.
 from __future__ import annotations
 
 import ipaddress
+import logging
 import math
 import threading
 import time
@@ -21,6 +22,8 @@ from typing import Any, Callable
 from fastapi import Depends, Request
 
 from app.keys import SCOPES, ApiKey, KeyStore, KeyStoreError
+
+log = logging.getLogger("planetscope.auth")
 from app.problems import Problem
 
 
@@ -110,7 +113,8 @@ class Authenticator:
             self._keys()
             return None
         except KeyStoreError as exc:
-            return exc.message
+            log.error("the keys file cannot be read", extra={"reason": exc.message})
+            return "unreadable (the service log says why)"
 
     def admit(self, request: Request) -> Principal:
         """Authenticate and take one request from the key's rate; the caller, or a Problem (401/403/429)."""

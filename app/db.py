@@ -12,14 +12,16 @@ metadata durably before it answers").
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
+import threading
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 from sqlalchemy import (JSON, DateTime, Float, ForeignKey, Index, Integer, String, Text, TypeDecorator,
                         UniqueConstraint, create_engine, event)
 from sqlalchemy.engine import Engine
-from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, sessionmaker
+from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
 
 
 def utcnow() -> dt.datetime:
@@ -157,6 +159,27 @@ def make_engine(url: str) -> Engine:
 
 def make_sessionmaker(engine: Engine) -> sessionmaker:
     return sessionmaker(engine, expire_on_commit=False)
+
+
+class WriteSessions:
+    """Sessions for writing: with SQLite, one writer at a time in this process.
+
+    SQLite lets one connection write at a time; a second one waits in its busy
+    handler, which sleeps in steps of up to 100 ms. Taking a process-wide lock
+    around each write transaction instead hands the database straight to the
+    next writer (the load benchmark measured the difference). PostgreSQL has
+    row locks and gets no lock here.
+    """
+
+    def __init__(self, engine: Engine):
+        self._sessionmaker = make_sessionmaker(engine)
+        self._lock = threading.RLock() if engine.dialect.name == "sqlite" else None
+
+    @contextlib.contextmanager
+    def __call__(self) -> Iterator[Session]:
+        with (self._lock if self._lock is not None else contextlib.nullcontext()):
+            with self._sessionmaker() as session:
+                yield session
 
 
 def migrate(url: str) -> None:

@@ -35,9 +35,14 @@ from sqlalchemy.exc import IntegrityError
 
 from app import tasks
 from app.db import DiagnosisRow, JobRow, SimulationRow, TemplateSetRow, utcnow
+from model.errors import InputError
 
 log = logging.getLogger("planetscope.jobs")
 
+#: A job whose run kills a worker process this many times fails instead of being queued again.
+MAX_ATTEMPTS = 3
+#: A job claimed this many times (each restart after a crash claims it again) fails instead.
+MAX_INTERRUPTIONS = 6
 PRIORITY = {"diagnosis": 0, "spectrum": 0, "simulation": 1, "template": 2}
 ACTIVE = ("queued", "running")
 TERMINAL = ("done", "failed", "cancelled")
@@ -202,11 +207,19 @@ class JobRunner:
             rows = sorted(rows, key=lambda r: PRIORITY.get(r.kind, 9))[:limit]
             claimed = []
             for row in rows:
+                if row.attempts >= MAX_INTERRUPTIONS:
+                    # a job that was running each time the service died, again and again: stop trying
+                    error = {"title": "interrupted too often",
+                             "detail": f"the job was interrupted {row.attempts} times; it is not tried again"}
+                    row.status, row.error, row.finished_at = "failed", error, utcnow()
+                    _fail_subject(session, row, error)
+                    continue
                 done = session.execute(update(JobRow).where(JobRow.id == row.id, JobRow.status == "queued")
                                        .values(status="running", started_at=utcnow(),
                                                attempts=JobRow.attempts + 1)).rowcount
                 if done:
-                    claimed.append({"id": row.id, "kind": row.kind, "params": row.params, "owner": row.owner})
+                    claimed.append({"id": row.id, "kind": row.kind, "params": row.params, "owner": row.owner,
+                                    "attempts": row.attempts + 1})
             session.commit()
         return claimed
 
@@ -238,7 +251,16 @@ class JobRunner:
         except asyncio.CancelledError:
             raise
         except BrokenProcessPool:
-            await asyncio.to_thread(self._requeue, job["id"])
+            if job.get("attempts", 1) >= MAX_ATTEMPTS:
+                await asyncio.to_thread(self._fail, job["id"], {
+                    "title": "worker process died", "detail": f"the {kind} job stopped a worker process "
+                                                              f"{MAX_ATTEMPTS} times; it is not tried again"})
+            else:
+                await asyncio.to_thread(self._requeue, job["id"])
+        except InputError as exc:
+            # the model refused the job's parameters: the client's to fix, named
+            await asyncio.to_thread(self._fail, job["id"], {"title": "invalid parameters", "field": exc.field,
+                                                            "detail": exc.message})
         except Exception as exc:  # noqa: BLE001 - a job failure is recorded, never fatal
             log.exception("job failed", extra={"job_id": job["id"], "kind": kind})
             await asyncio.to_thread(self._fail, job["id"], {"title": "internal error",

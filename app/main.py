@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
 import re
 import time
@@ -22,7 +23,7 @@ from sqlalchemy import func, select, text
 
 from app import logs, problems
 from app.auth import Authenticator
-from app.db import DiagnosisRow, JobRow, make_engine, make_sessionmaker, migrate
+from app.db import DiagnosisRow, JobRow, WriteSessions, make_engine, make_sessionmaker, migrate
 from app.jobs import JobRunner, reindex_cache
 from app.metrics import Metrics
 from app.problems import PROBLEM_TYPES, Problem, problem_response
@@ -96,7 +97,7 @@ class AccessMiddleware:
             elif int(length) > limit:
                 problem = Problem(413, f"the body is {int(length)} bytes, over the limit of {limit} bytes "
                                        f"({limit / 2**20:.3g} MiB)")
-        if problem is None and method in ("POST", "PUT", "PATCH") and path.startswith("/v1/"):
+        if problem is None and method == "POST" and path.startswith("/v1/"):
             ctype = headers.get("content-type", "").split(";")[0].strip().lower()
             encoding = headers.get("content-encoding", "identity").strip().lower()
             if encoding not in ("", "identity"):
@@ -144,7 +145,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         await asyncio.to_thread(migrate, settings.sqlalchemy_url)
         engine = make_engine(settings.sqlalchemy_url)
         sessionmaker = make_sessionmaker(engine)
-        app.state.engine, app.state.sessionmaker = engine, sessionmaker
+        writer = WriteSessions(engine)
+        app.state.engine, app.state.sessionmaker, app.state.writer = engine, sessionmaker, writer
         swept = await asyncio.to_thread(sweep_temporary, settings.data_dir)
         if swept:
             log.info("removed temporary files left by an interrupted write", extra={"files": swept})
@@ -152,7 +154,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         if added:
             log.info("indexed template banks found in the cache", extra={"banks": added})
         metrics.add_database_gauges(lambda: _counts(sessionmaker))
-        runner = JobRunner(settings, sessionmaker, metrics)
+        runner = JobRunner(settings, writer, metrics)
         app.state.runner = runner
         await runner.start()
         if app.state.auth.open:
@@ -208,20 +210,26 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         return Health()
 
     @app.get("/readyz", response_model=Readiness, tags=["operations"],
-             responses={503: {"model": Readiness, "description": "a part is not usable"}},
+             responses={503: {"model": ProblemDetail, "description": "a part is not usable: a problem document "
+                                                                    "with `checks` naming it"}},
              summary="the database, template cache, record store and worker pool are usable")
     async def readyz(request: Request) -> JSONResponse:
         checks = await asyncio.to_thread(_readiness, request.app)
-        ready = all(v == "ok" for v in checks.values())
-        return JSONResponse({"status": "ready" if ready else "unavailable", "checks": checks},
-                            status_code=200 if ready else 503)
+        if all(v == "ok" for v in checks.values()):
+            return JSONResponse({"status": "ready", "checks": checks})
+        failing = ", ".join(f"{k}: {v}" for k, v in checks.items() if v != "ok")
+        response = problem_response(request, Problem(503, f"not ready: {failing}", slug="unavailable"))
+        body = json.loads(response.body)
+        body["checks"] = checks
+        return JSONResponse(body, status_code=503, media_type="application/problem+json")
 
     @app.get("/metrics", tags=["operations"], summary="Prometheus text format",
              response_class=Response, responses={200: {"content": {"text/plain": {}}}})
     def prometheus() -> Response:
         return Response(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
 
-    @app.get("/problems/{slug}", tags=["operations"], summary="what a problem type means")
+    @app.get("/problems/{slug}", tags=["operations"], summary="what a problem type means",
+             responses={404: {"model": ProblemDetail, "description": "no such problem type"}})
     def problem_type(slug: str) -> dict[str, str]:
         if slug not in PROBLEM_TYPES:
             raise Problem(404, f"no problem type {slug!r}")

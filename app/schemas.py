@@ -62,7 +62,7 @@ class DiagnosisMetadata(Strict):
     fs_hz: float | None = Field(None, gt=0, description="sampling rate [Hz]; required unless the file carries it",
                                 examples=[5120.0])
     units: Literal["m/s2", "g"] = Field("m/s2", description="units of the samples")
-    speed_rpm: float | None = Field(None, gt=0, le=200, description="carrier (rotor) speed [rpm]; estimated from "
+    speed_rpm: float | None = Field(None, ge=0.5, le=200, description="carrier (rotor) speed [rpm]; estimated from "
                                                                     "the record when absent", examples=[12.0])
     power_kw: float | None = Field(None, gt=0, le=50_000, description="transmitted power [kW]; rated when absent",
                                    examples=[2000.0])
@@ -225,7 +225,7 @@ SimulationOutput = Literal["signal", "spectrum", "envelope", "support_stiffness"
 
 class SimulationRequest(Strict):
     gearbox: dict[str, Any] = Field(default_factory=lambda: {"preset": "paper-2mw"}, description=GEARBOX_DESCRIPTION)
-    speed_rpm: float = Field(12.0, gt=0, le=200, description="carrier speed [rpm]")
+    speed_rpm: float = Field(12.0, ge=0.5, le=200, description="carrier speed [rpm]")
     power_kw: float | None = Field(None, gt=0, le=50_000, description="power [kW]; rated when absent")
     fault: Fault = Field(default_factory=Fault)
     fs_hz: float = Field(5120.0, gt=0, le=100_000, description="sampling rate [Hz]")
@@ -252,7 +252,7 @@ class Simulation(BaseModel):
 
 class TemplateRequest(Strict):
     gearbox: dict[str, Any] = Field(default_factory=lambda: {"preset": "paper-2mw"}, description=GEARBOX_DESCRIPTION)
-    speed_rpm: float = Field(..., gt=0, le=200, description="carrier speed [rpm]", examples=[12.0])
+    speed_rpm: float = Field(..., ge=0.5, le=200, description="carrier speed [rpm]", examples=[12.0])
     power_kw: float | None = Field(None, gt=0, le=50_000, description="power [kW]; rated when absent")
     fs_hz: float = Field(5120.0, gt=0, le=100_000, description="sampling rate [Hz]")
     duration_s: float | None = Field(None, gt=0, description="record length [s]; default whole turns, ≥ 30 s")
@@ -295,7 +295,7 @@ class PresetList(BaseModel):
 
 class KinematicsRequest(Strict):
     gearbox: dict[str, Any] = Field(default_factory=lambda: {"preset": "paper-2mw"}, description=GEARBOX_DESCRIPTION)
-    speed_rpm: float = Field(..., gt=0, le=200, description="carrier speed [rpm]", examples=[12.0])
+    speed_rpm: float = Field(..., ge=0.5, le=200, description="carrier speed [rpm]", examples=[12.0])
 
 
 class Kinematics(BaseModel):

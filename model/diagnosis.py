@@ -26,6 +26,10 @@ def template_duration(speed_rpm: float) -> float:
     Whole revolutions put every k f_c on a bin; at 9 rpm this is 33.3 s (5 turns).
     """
     f_c = speed_rpm / 60.0
+    if not (math.isfinite(f_c) and f_c > 0):
+        from .parameters import ParameterError
+
+        raise ParameterError("speed_rpm", f"must be a positive carrier speed [rpm], got {speed_rpm!r}")
     turns = max(5, math.ceil(TEMPLATE_MIN_DURATION_S * f_c - 1e-9))
     return turns / f_c
 

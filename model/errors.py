@@ -16,3 +16,7 @@ class InputError(ValueError):
         super().__init__(f"{field}: {message}")
         self.field = field
         self.message = message
+
+    def __reduce__(self) -> tuple:
+        # rebuilt from (field, message), so it crosses a process boundary (a worker pool) intact
+        return (type(self), (self.field, self.message))

@@ -21,12 +21,13 @@ PROBLEM_RESPONSES: dict[int | str, dict[str, Any]] = {
     for code, text in ((400, "malformed request"), (401, "no valid API key"),
                        (403, "outside the key's scopes or assets"), (404, "not found"),
                        (413, "body too large"), (415, "wrong content type"),
-                       (422, "invalid field (problem document naming it)"), (429, "over the key's rate or quota"))}
+                       (422, "invalid field (problem document naming it)"), (429, "over the key's rate or quota"),
+                       (503, "a part of the service is not usable now (e.g. the keys file)"))}
 
 
-async def in_db(request: Request, fn: Callable[..., Any], *args: Any) -> Any:
-    """Run ``fn(session, *args)`` in a thread with a new session."""
-    sessionmaker = request.app.state.sessionmaker
+async def in_db(request: Request, fn: Callable[..., Any], *args: Any, write: bool = False) -> Any:
+    """Run ``fn(session, *args)`` in a thread with a new session (``write``: a writer's, see WriteSessions)."""
+    sessionmaker = request.app.state.writer if write else request.app.state.sessionmaker
 
     def call() -> Any:
         with sessionmaker() as session:

@@ -230,7 +230,7 @@ async def post_diagnosis(
     row, created = await in_db(request, lambda s: _accept(
         s, owner=principal.name, idempotency_key=idempotency_key, dedup=dedup,
         sha=sha, size=len(data), meta=stored_meta, record_info=record_info, asset_id=meta.asset_id,
-        measured_at=meta.measured_at))
+        measured_at=meta.measured_at), write=True)
     location = {"Location": f"/v1/diagnoses/{row.id}"}
     if not created:
         return json_response(diagnosis_document(row), 200, location)
@@ -240,7 +240,7 @@ async def post_diagnosis(
     row = await in_db(request, _get, row.id)
     if finished and row.status == "failed" and (row.error or {}).get("field"):
         # refused by the analysis while the client waited: a 4xx, and nothing kept
-        await in_db(request, _discard, row.id)
+        await in_db(request, _discard, row.id, write=True)
         error = row.error
         raise field_problem(error["field"] if error["field"].startswith("record") else f"record.{error['field']}",
                             error["detail"], prefix=("body",), slug="invalid-record")
@@ -408,7 +408,8 @@ def _trend(session: Any, asset_id: str, since: dt.datetime | None, until: dt.dat
 
 @router.get("/assets/{asset_id}/trend", response_model=Trend, tags=["assets"],
             summary="severity and key features of one turbine over time (oldest first)",
-            responses={**PNG_RESPONSE, **PROBLEM_RESPONSES})
+            responses={**PNG_RESPONSE, 406: PROBLEM_RESPONSES[422] | {"description": "neither JSON nor PNG accepted"},
+                       **PROBLEM_RESPONSES})
 async def get_trend(request: Request, asset_id: str,
                     since: dt.datetime | None = Query(None), until: dt.datetime | None = Query(None),
                     limit: int = Query(500, ge=1, le=5000, description="the newest this many points"),

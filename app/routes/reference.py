@@ -85,7 +85,7 @@ async def post_simulation(request: Request, body: SimulationRequest,
     except InputError as exc:
         raise field_problem(exc.field, exc.message, prefix=("body",)) from None
     params = {**body.model_dump(mode="json"), "gearbox_resolved": gearbox.to_dict()}
-    row = await in_db(request, _create_simulation, principal, params, settings.job_quota_per_key)
+    row = await in_db(request, _create_simulation, principal, params, settings.job_quota_per_key, write=True)
     runner = request.app.state.runner
     runner.wake()
     await runner.wait(row.job_id, settings.sync_budget_s)
@@ -204,7 +204,8 @@ async def post_templates(request: Request, body: TemplateRequest, principal: Pri
     key = bank_key(gearbox, body.speed_rpm, power, body.fs_hz, duration, degrees)
     params = {"gearbox": gearbox.to_dict(), "speed_rpm": body.speed_rpm, "power_kw": power, "fs_hz": body.fs_hz,
               "duration_s": duration, "degrees_percent": degrees}
-    existing, job = await in_db(request, _template_request, principal, key, params, settings.job_quota_per_key)
+    existing, job = await in_db(request, _template_request, principal, key, params, settings.job_quota_per_key,
+                                 write=True)
     location = {"Location": f"/v1/templates/{key}"}
     if existing is not None:
         return json_response(template_document(existing), 200, location)
