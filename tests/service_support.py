@@ -17,6 +17,15 @@ SPEED_RPM = 12.0
 FS_HZ = 5120.0
 
 
+def free_port() -> int:
+    """A TCP port free on loopback now (for a server process the test starts)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
 def npy_bytes(samples: np.ndarray) -> bytes:
     buf = io.BytesIO()
     np.save(buf, np.asarray(samples, dtype=np.float64), allow_pickle=False)

@@ -30,7 +30,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import sqlite3
 import subprocess
 import sys
@@ -41,6 +40,8 @@ from pathlib import Path
 from typing import Any, Iterable
 
 import httpx
+
+from service_support import free_port
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -57,12 +58,6 @@ KILL_AFTER = 14
 
 
 # ---------------------------------------------------------------- the server process
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def server_env(data_dir: Path, *, workers: int = 2, sync_budget_s: float = 0.5,
                log_level: str = "INFO") -> dict[str, str]:
     """The environment of a keyless (loopback) server on ``data_dir``."""
