@@ -38,7 +38,6 @@ import json
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -48,11 +47,12 @@ from typing import Any
 import pytest
 
 # schemathesis and hypothesis are test extras (pyproject.toml): CI installs them, and a missing one is an error
-import hypothesis  # noqa: E402
 import requests  # noqa: E402  (schemathesis' transport; installed with it)
 import schemathesis  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
+
+from service_support import free_port  # noqa: E402
 from schemathesis.checks import not_a_server_error  # noqa: E402
 from schemathesis.specs.openapi.checks import (content_type_conformance, response_schema_conformance,  # noqa: E402
                                                status_code_conformance)
@@ -134,12 +134,6 @@ def flatmap_path_parameters(context: Any, path_parameters: dict[str, Any]) -> An
 
 
 # ------------------------------------------------------------------ the service
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 class Service:
     """A ``planetscope serve`` process, its base URL, key and the ids seeded into it."""
 
