@@ -46,6 +46,8 @@ reference spectra and template sets. Errors are RFC 9457 problem documents. Ever
 
 _REQUEST_ID = re.compile(r"^[A-Za-z0-9._:-]{1,128}$")
 JSON_CONTENT = ("application/json", "application/problem+json")
+#: the routes that read a body (POST); a POST elsewhere is left to the router's 405
+BODY_ROUTES = ("/v1/diagnoses", "/v1/simulations", "/v1/templates", "/v1/kinematics")
 
 
 class BodyTooLarge(HTTPException):
@@ -97,7 +99,7 @@ class AccessMiddleware:
             elif int(length) > limit:
                 problem = Problem(413, f"the body is {int(length)} bytes, over the limit of {limit} bytes "
                                        f"({limit / 2**20:.3g} MiB)")
-        if problem is None and method == "POST" and path.startswith("/v1/"):
+        if problem is None and method == "POST" and path.rstrip("/") in BODY_ROUTES:
             ctype = headers.get("content-type", "").split(";")[0].strip().lower()
             encoding = headers.get("content-encoding", "identity").strip().lower()
             if encoding not in ("", "identity"):

@@ -56,17 +56,14 @@ def main() -> int:
     if args.posts < 4 or args.rounds < 1:
         parser.error("--posts must be at least 4 and --rounds at least 1")
 
-    from model.simulation import simulate
-    from model.templates import TemplateCache, build_bank
+    from warm import warm_setup
 
     rng = random.Random(args.seed)
     tmp = Path(tempfile.mkdtemp(prefix="planetscope-crash-"))
     data_dir = tmp / "data"
     started = time.perf_counter()
-    build_bank("paper-2mw", 12.0, 2000.0, fs_hz=5120.0, duration_s=30.0, cache=TemplateCache(data_dir / "templates"))
-    samples = simulate("paper-2mw", speed_rpm=12.0, faults={1: 40.0}, fs_hz=5120.0,
-                       duration_s=30.0).sensor_acceleration
-    print(f"setup: warm bank and a 40 % loose record in {time.perf_counter() - started:.1f} s; data dir {data_dir}")
+    samples, seconds = warm_setup(data_dir)
+    print(f"setup: warm bank and a 40 % loose record in {seconds:.1f} s; data dir {data_dir}")
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}; "
           f"{dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}; load average "
           f"{' '.join(f'{x:.2f}' for x in os.getloadavg())}")

@@ -46,23 +46,20 @@ CHECKS = ("not_a_server_error", "status_code_conformance", "content_type_conform
           "problem_document")
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))          # the property and the service helpers of the CI test
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import warm  # noqa: E402
 
 
 def build_data_dir(data_dir: Path) -> float:
     """The warm template bank in ``data_dir / "templates"``; seconds taken."""
-    from model.templates import TemplateCache, build_bank
-
     started = time.perf_counter()
-    build_bank("paper-2mw", 12.0, 2000.0, fs_hz=5120.0, duration_s=30.0, cache=TemplateCache(data_dir / "templates"))
+    warm.warm_bank(data_dir)
     return time.perf_counter() - started
 
 
 def loose_record() -> bytes:
     """30 s at 12 rpm, 5120 Hz of a 40 % loose planet bearing, as raw float32 (the CI test's ``f32le_40``)."""
-    from model.simulation import simulate
-
-    x = simulate("paper-2mw", speed_rpm=12.0, faults={1: 40.0}, fs_hz=5120.0, duration_s=30.0).sensor_acceleration
-    return x.astype("<f4").tobytes()
+    return warm.loose_record().astype("<f4").tobytes()
 
 
 class Tally:

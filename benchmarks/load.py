@@ -234,16 +234,12 @@ def main() -> int:
 def run(args: argparse.Namespace, tmp: Path) -> int:
     import httpx
 
-    from model.simulation import simulate
-    from model.templates import TemplateCache, build_bank
+    from warm import warm_setup
 
     workers = args.workers or os.cpu_count() or 1
     data_dir = tmp / "data"
-    started = time.perf_counter()
-    build_bank("paper-2mw", 12.0, 2000.0, fs_hz=5120.0, duration_s=30.0, cache=TemplateCache(data_dir / "templates"))
-    samples = simulate("paper-2mw", speed_rpm=12.0, faults={1: 40.0}, fs_hz=5120.0,
-                       duration_s=30.0).sensor_acceleration
-    print(f"setup: warm bank and a 40 % loose 30 s record in {time.perf_counter() - started:.1f} s")
+    samples, seconds = warm_setup(data_dir)
+    print(f"setup: warm bank and a 40 % loose 30 s record in {seconds:.1f} s")
     print(f"machine: {cpu_model()}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
           f"Python {platform.python_version()}; date {dt.datetime.now(dt.timezone.utc).isoformat(timespec='seconds')}"
           f"; load average before {' '.join(f'{x:.2f}' for x in os.getloadavg())}")

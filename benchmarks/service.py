@@ -88,13 +88,11 @@ def main() -> int:
     import httpx
 
     from machine import cpu_model
-    from model.simulation import simulate
-    from model.templates import TemplateCache, build_bank
+    from warm import loose_record, warm_setup
 
     tmp = Path(tempfile.mkdtemp(prefix="planetscope-bench-"))
     data_dir = tmp / "data"
-    build_bank("paper-2mw", 12.0, 2000.0, fs_hz=5120.0, duration_s=30.0, cache=TemplateCache(data_dir / "templates"))
-    x = simulate("paper-2mw", speed_rpm=12.0, faults={1: 40.0}, fs_hz=5120.0, duration_s=30.0).sensor_acceleration
+    x, _ = warm_setup(data_dir)
     total = args.count * len(args.concurrency)
     records = [(x + 1e-7 * (i + 1)).astype("<f4").tobytes() for i in range(total)]
     port = free_port()
@@ -127,8 +125,7 @@ def main() -> int:
             results.append(result)
             print(json.dumps(result))
         if args.cold:
-            y = simulate("paper-2mw", speed_rpm=13.3, faults={1: 40.0}, fs_hz=5120.0,
-                         duration_s=30.0).sensor_acceleration
+            y = loose_record(40.0, speed_rpm=13.3)
             meta = {"asset_id": "WTG-COLD", "fs_hz": 5120, "speed_rpm": 13.3, "measured_at": "2026-06-01T00:00:00Z"}
             t = time.perf_counter()
             answer = httpx.post(f"{base}/v1/diagnoses", files={"record": ("r.f32le", y.astype("<f4").tobytes())},

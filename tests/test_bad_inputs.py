@@ -260,3 +260,10 @@ def test_idempotency_key_reused_with_another_record_is_409(service, record_bytes
                             **upload(record_bytes["npy_0"], asset_id="WTG-CAT"))
     assert_problem(long_key, 422, "Idempotency-Key")
     assert snapshot(service) == before
+
+
+def test_a_post_to_a_read_route_is_405_whatever_its_body(service):
+    """Found by the long fuzz run: the content-type rule answered 415 before the router could say 405."""
+    for path in ("/v1/assets", "/v1/gearboxes/presets", "/v1/jobs/job_x"):
+        answer = service.post(path, content=b"x", headers={"content-type": "text/plain"})
+        assert_problem(answer, 405, None)
