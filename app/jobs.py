@@ -100,6 +100,8 @@ class JobRunner:
         self._finished: dict[str, asyncio.Event] = {}
         self._tasks: dict[str, asyncio.Task] = {}
         self._dispatcher: asyncio.Task | None = None
+        self._warm: asyncio.Task | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
         self._stopping = False
         self.ready = False
         self.max_inflight = 8 * self.workers
@@ -116,8 +118,9 @@ class JobRunner:
         if requeued:
             log.info("requeued jobs interrupted by the last shutdown", extra={"jobs": requeued})
         self.pool = self._new_pool()
+        self._loop = asyncio.get_running_loop()
         self._dispatcher = asyncio.create_task(self._dispatch_loop(), name="job-dispatcher")
-        asyncio.create_task(self._warm_up(), name="pool-warm-up")
+        self._warm = asyncio.create_task(self._warm_up(), name="pool-warm-up")
 
     async def _warm_up(self) -> None:
         loop = asyncio.get_running_loop()
@@ -134,11 +137,10 @@ class JobRunner:
         """Stop dispatching, put running jobs back in the queue, stop the workers."""
         self._stopping = True
         self._wakeup.set()
-        if self._dispatcher is not None:
-            self._dispatcher.cancel()
-        for task in list(self._tasks.values()):
+        background = [t for t in (self._dispatcher, self._warm) if t is not None]
+        for task in [*background, *self._tasks.values()]:
             task.cancel()
-        await asyncio.gather(*self._tasks.values(), return_exceptions=True)
+        await asyncio.gather(*background, *self._tasks.values(), return_exceptions=True)
         await asyncio.to_thread(self._requeue_interrupted)
         if self.pool is not None:
             processes = list((getattr(self.pool, "_processes", None) or {}).values())
@@ -173,6 +175,20 @@ class JobRunner:
             return job.status if job else None
 
     def _notify(self, job_id: str) -> None:
+        """Wake whoever waits on ``job_id``; callable from the event loop or from a worker thread."""
+        loop = self._loop
+        if loop is None:
+            return
+        try:
+            on_loop = asyncio.get_running_loop() is loop
+        except RuntimeError:
+            on_loop = False
+        if on_loop:
+            self._notify_now(job_id)
+        else:
+            loop.call_soon_threadsafe(self._notify_now, job_id)
+
+    def _notify_now(self, job_id: str) -> None:
         event = self._finished.pop(job_id, None)
         if event is not None:
             event.set()
@@ -228,11 +244,14 @@ class JobRunner:
         await self.gate.acquire(PRIORITY.get(kind, 9))
         try:
             loop = asyncio.get_running_loop()
+            pool = self.pool
             try:
-                return await loop.run_in_executor(self.pool, fn, *args)
+                return await loop.run_in_executor(pool, fn, *args)
             except BrokenProcessPool:
-                log.error("a worker process died; starting a new pool")
-                self.pool = self._new_pool()
+                if self.pool is pool:            # the first to notice replaces it; the others just fail over
+                    log.error("a worker process died; starting a new pool")
+                    pool.shutdown(wait=False, cancel_futures=True)
+                    self.pool = self._new_pool()
                 raise
         finally:
             self.gate.release()
@@ -335,13 +354,19 @@ class JobRunner:
                                     "detail": "the template bank was built but could not be found; retry the post"})
             return
         with self.sessionmaker() as session:
+            row = session.get(JobRow, job["id"])
+            if row.status != "running":          # cancelled meanwhile: start no build for it
+                return
             template = self.find_or_create_template_job(session, key, outcome["template"], owner="system",
                                                         asset_id=None)
-            row = session.get(JobRow, job["id"])
-            if row.status != "running":
-                session.commit()
-                return
-            row.depends_on = template.id
+            # locked, so that the build cannot finish between this read and the commit below unseen
+            # (PostgreSQL; SQLite's writers are serialised by WriteSessions already)
+            template = session.scalars(select(JobRow).where(JobRow.id == template.id).with_for_update()).one()
+            if template.status in TERMINAL:
+                # it finished just now: match again at once (a failed build fails this diagnosis next time)
+                row.status, row.depends_on = "queued", None
+            else:
+                row.depends_on = template.id
             row.params = {**row.params, "waited_for": waited + [key]}
             session.commit()
 
@@ -405,7 +430,7 @@ class JobRunner:
     def _template_done(self, job_id: str, bank: Any) -> None:
         index_bank(self.sessionmaker, bank)
         with self.sessionmaker() as session:
-            job = session.get(JobRow, job_id)
+            job = session.scalars(select(JobRow).where(JobRow.id == job_id).with_for_update()).one()
             if job.status == "running":
                 job.status, job.progress, job.finished_at = "done", 1.0, utcnow()
             # the diagnoses that waited on this bank are matched again
@@ -442,16 +467,10 @@ class JobRunner:
                 return
             job.status, job.error, job.finished_at = "failed", error, utcnow()
             _fail_subject(session, job, error)
-            # diagnoses waiting on a failed template job fail with it
-            for waiting in session.scalars(select(JobRow).where(JobRow.depends_on == job_id,
-                                                                JobRow.status == "running")).all():
-                waiting.status, waiting.error, waiting.finished_at = "failed", error, utcnow()
-                row = session.get(DiagnosisRow, waiting.params.get("diagnosis_id"))
-                if row is not None:
-                    row.status, row.error = "failed", error
-                self._notify(waiting.id)
+            dependants = _fail_dependants(session, job_id, error)
             session.commit()
-        self._notify(job_id)
+        for waiting in [*dependants, job_id]:
+            self._notify(waiting)
 
     def _requeue(self, job_id: str) -> None:
         with self.sessionmaker() as session:
@@ -479,8 +498,24 @@ class JobRunner:
                 error = {"title": "cancelled", "detail": "the job was cancelled by a client"}
                 job.status, job.finished_at, job.error = "cancelled", utcnow(), error
                 _fail_subject(session, job, error)
+                # diagnoses waiting on a cancelled template job fail with it, rather than wait for ever
+                dependants = _fail_dependants(session, job_id, {"title": "templates cancelled",
+                                                                "detail": "the template job was cancelled"})
                 session.commit()
+                for waiting in dependants:
+                    self._notify(waiting)
             return job.status, job.kind
+
+
+def _fail_dependants(session: Any, job_id: str, error: dict[str, Any]) -> list[str]:
+    """Fail the diagnosis jobs waiting on template job ``job_id``, with their diagnoses; their ids."""
+    failed = []
+    for waiting in session.scalars(select(JobRow).where(JobRow.depends_on == job_id,
+                                                        JobRow.status == "running")).all():
+        waiting.status, waiting.error, waiting.finished_at = "failed", error, utcnow()
+        _fail_subject(session, waiting, error)
+        failed.append(waiting.id)
+    return failed
 
 
 def _fail_subject(session: Any, job: JobRow, error: dict[str, Any]) -> None:

@@ -23,8 +23,12 @@ def fsync_dir(path: Path) -> None:
 
 
 def atomic_write(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically and durably (fsync of the file and of its folder)."""
+    """Write ``data`` to ``path`` atomically and durably (fsync of the file, of its folder, and of the
+    folder above when the folder is new, so that the new folder's entry survives a power loss too)."""
+    created = not path.parent.exists()
     path.parent.mkdir(parents=True, exist_ok=True)
+    if created:
+        fsync_dir(path.parent.parent)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix="")
     try:
         with os.fdopen(fd, "wb") as fh:

@@ -90,11 +90,6 @@ def warm_up() -> float:
     return time.perf_counter() - started
 
 
-def ping() -> int:
-    """For /readyz: the pool answers."""
-    return os.getpid()
-
-
 # ---------------------------------------------------------------- records
 def load_record(sha256: str, meta: dict[str, Any]) -> Any:
     """The stored raw record ``sha256`` read with the metadata's format, channel, f_s and units."""

@@ -177,3 +177,20 @@ def test_warm_posts_from_threads_are_each_stored_once(make_service, record_bytes
         ids = {a.json()["id"] for a in results}
         items = client.get("/v1/diagnoses", params={"asset_id": "WTG-01", "limit": 100}).json()["items"]
         assert ids == {d["id"] for d in items} and len(items) == 8
+
+
+def test_cancelling_a_template_job_fails_the_diagnoses_waiting_on_it(make_service, records_13rpm):
+    """Found in review: they stayed 'running' for ever. They fail with it, and a new post can try again."""
+    with make_service(sync_budget_s=0) as client:
+        wait_ready(client)
+        accepted = post_record(client, records_13rpm[0], asset_id="WTG-C", speed_rpm=12.6).json()
+        deadline, waiting = time.monotonic() + 30, None
+        while waiting is None and time.monotonic() < deadline:
+            waiting = client.get(f"/v1/jobs/{accepted['job_id']}").json()["waiting_for"]
+            time.sleep(0.1)
+        assert waiting is not None
+        assert client.delete(f"/v1/jobs/{waiting}").json()["status"] == "cancelled"
+        job = poll_job(client, accepted["job_id"], timeout_s=10)
+        assert job["status"] == "failed" and job["error"]["title"] == "templates cancelled"
+        diagnosis = client.get(f"/v1/diagnoses/{accepted['diagnosis_id']}").json()
+        assert diagnosis["status"] == "failed" and diagnosis["error"]["title"] == "templates cancelled"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import datetime as dt
+from concurrent.futures.process import BrokenProcessPool
 import hashlib
 import json
 import math
@@ -345,7 +346,11 @@ async def _spectrum(request: Request, diagnosis_id: str, which: str, fmax_hz: fl
         spectrum = await runner.submit("spectrum", tasks.record_spectrum, row.record_sha256, row.request_metadata,
                                        which, fmax_hz, SPECTRUM_MAX_POINTS)
     except InputError as exc:
-        raise field_problem(exc.field, exc.message) from None
+        raise field_problem(exc.field, exc.message, prefix=("query",)) from None
+    except BrokenProcessPool:
+        raise Problem(503, "a worker process died while computing the spectrum; retry", slug="unavailable") from None
+    except OSError:
+        raise Problem(404, f"the stored record of diagnosis {diagnosis_id!r} is gone") from None
     lines = spectrum_lines(doc, which)
     top = spectrum["frequency_hz"][-1] if len(spectrum["frequency_hz"]) else 0.0
     lines = [line for line in lines if line["hz"] <= top]

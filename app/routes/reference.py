@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import io
 import json
 from typing import Any
@@ -94,7 +95,17 @@ async def post_simulation(request: Request, body: SimulationRequest,
     if row.status == "pending":
         return json_response({"job_id": row.job_id, "simulation_id": row.id, "status_url": f"/v1/jobs/{row.job_id}"},
                              202, location)
-    return json_response(simulation_document(row, settings), 201, location)
+    if row.status == "failed":
+        _raise_failed(row.error)
+    return json_response(await asyncio.to_thread(simulation_document, row, settings), 201, location)
+
+
+def _raise_failed(error: dict[str, Any] | None) -> None:
+    """A job that ended while the client waited, but not done: 409 when cancelled, else 422 with its reason."""
+    error = error or {}
+    if error.get("title") == "cancelled":
+        raise Problem(409, "the job was cancelled while the request waited", slug="conflict")
+    raise Problem(422, f"the job failed: {error.get('detail') or error.get('title') or 'unknown reason'}")
 
 
 async def _visible_simulation(request: Request, simulation_id: str) -> SimulationRow:
@@ -108,7 +119,7 @@ async def _visible_simulation(request: Request, simulation_id: str) -> Simulatio
             summary="one simulation", responses=PROBLEM_RESPONSES)
 async def get_simulation(request: Request, simulation_id: str, principal: Principal = scope("read")) -> Response:
     row = await _visible_simulation(request, simulation_id)
-    return json_response(simulation_document(row, request.app.state.settings))
+    return json_response(await asyncio.to_thread(simulation_document, row, request.app.state.settings))
 
 
 @router.get("/simulations/{simulation_id}/signal", tags=["simulations"],
@@ -121,7 +132,12 @@ async def get_signal(request: Request, simulation_id: str,
     row = await _visible_simulation(request, simulation_id)
     if row.status != "done":
         raise Problem(409, f"the simulation is {row.status}", slug="conflict")
-    path = request.app.state.settings.simulations_dir / f"{row.id}.npy"
+    # file reading and csv formatting (up to millions of rows) off the event loop
+    return await asyncio.to_thread(_signal_response, row, request.app.state.settings, format)
+
+
+def _signal_response(row: SimulationRow, settings: Any, format: str) -> Response:
+    path = settings.simulations_dir / f"{row.id}.npy"
     try:
         samples = np.load(path, allow_pickle=False)
     except OSError:
@@ -214,13 +230,13 @@ async def post_templates(request: Request, body: TemplateRequest, principal: Pri
     await runner.wait(job.id, settings.sync_budget_s)
     row = await in_db(request, lambda s: s.get(TemplateSetRow, key))
     if row is None:
-        status = await in_db(request, lambda s: s.get(JobRow, job.id).status)
-        if status == "failed":
-            error = await in_db(request, lambda s: s.get(JobRow, job.id).error)
-            raise Problem(422, f"the template set could not be built: {(error or {}).get('detail', 'failed')}")
+        job = await in_db(request, lambda s: s.get(JobRow, job.id))
+        if job.status in ("failed", "cancelled"):
+            _raise_failed(job.error)
         return json_response({"job_id": job.id, "template_set_id": key, "status_url": f"/v1/jobs/{job.id}"},
                              202, location)
-    return json_response(template_document(row, TemplateCache(settings.templates_dir)), 201, location)
+    return json_response(await asyncio.to_thread(template_document, row, TemplateCache(settings.templates_dir)),
+                         201, location)
 
 
 @router.get("/templates/{template_set_id}", response_model=TemplateSet, tags=["templates"],
@@ -232,7 +248,7 @@ async def get_template(request: Request, template_set_id: str, principal: Princi
     if row is None:
         raise Problem(404, f"no template set {template_set_id!r}")
     cache = TemplateCache(request.app.state.settings.templates_dir)
-    return json_response(template_document(row, cache))
+    return json_response(await asyncio.to_thread(template_document, row, cache))
 
 
 def _list_templates(session: Any, gearbox: str | None, speed_rpm: float | None, limit: int,
