@@ -21,7 +21,7 @@ from typing import Any, Callable
 
 from fastapi import Depends, Request
 
-from app.keys import SCOPES, ApiKey, KeyStore, KeyStoreError
+from app.keys import SCOPES, ApiKey, KeyStore, KeyStoreError, match
 
 log = logging.getLogger("planetscope.auth")
 from app.problems import Problem
@@ -138,18 +138,11 @@ class Authenticator:
         if scheme.lower() != "bearer" or not token.strip():
             raise Problem(401, "send the API key as 'Authorization: Bearer <key>'",
                           headers={"WWW-Authenticate": 'Bearer realm="planetscope"'})
-        from app.keys import key_digest
-        import hmac
-
-        digest = key_digest(token.strip())
-        found = None
         try:
             keys = self._keys()
         except KeyStoreError:
             raise Problem(503, "the keys file cannot be read; tell the operator", slug="unavailable") from None
-        for entry in keys:
-            if hmac.compare_digest(entry.hash, digest):
-                found = entry
+        found = match(keys, token.strip())
         if found is None:
             raise Problem(401, "the API key is not valid (unknown or revoked)",
                           headers={"WWW-Authenticate": 'Bearer realm="planetscope", error="invalid_token"'})

@@ -373,15 +373,8 @@ class JobRunner:
     def find_or_create_template_job(self, session: Any, key: str, params: dict[str, Any], *, owner: str,
                                     asset_id: str | None) -> JobRow:
         """The active template job of bank ``key``, or a new queued one (one job per bank)."""
-        found = session.scalars(select(JobRow).where(JobRow.kind == "template", JobRow.dedup_key == key,
-                                                     JobRow.status.in_(ACTIVE))).first()
-        if found is not None:
-            return found
-        job = JobRow(id=new_id("job"), kind="template", status="queued", progress=0.0, params=params,
-                     dedup_key=key, owner=owner, asset_id=asset_id, result_url=f"/v1/templates/{key}", attempts=0)
-        session.add(job)
-        session.flush()
-        return job
+        return active_template_job(session, key) or new_template_job(session, key, params, owner=owner,
+                                                                     asset_id=asset_id)
 
     # ------------------------------------------------------------ templates
     async def _run_template(self, job: dict[str, Any]) -> None:
@@ -505,6 +498,22 @@ class JobRunner:
                 for waiting in dependants:
                     self._notify(waiting)
             return job.status, job.kind
+
+
+def active_template_job(session: Any, key: str) -> JobRow | None:
+    """The queued or running template job of bank ``key``, if there is one."""
+    return session.scalars(select(JobRow).where(JobRow.kind == "template", JobRow.dedup_key == key,
+                                                JobRow.status.in_(ACTIVE))).first()
+
+
+def new_template_job(session: Any, key: str, params: dict[str, Any], *, owner: str,
+                     asset_id: str | None = None) -> JobRow:
+    """A new queued template job for bank ``key`` (flushed, not committed)."""
+    job = JobRow(id=new_id("job"), kind="template", status="queued", progress=0.0, params=params, dedup_key=key,
+                 owner=owner, asset_id=asset_id, result_url=f"/v1/templates/{key}", attempts=0)
+    session.add(job)
+    session.flush()
+    return job
 
 
 def _fail_dependants(session: Any, job_id: str, error: dict[str, Any]) -> list[str]:

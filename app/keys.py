@@ -149,9 +149,18 @@ class KeyStore:
 
     def verify(self, key: str) -> ApiKey | None:
         """The entry of ``key``, or None; constant-time over every entry."""
-        digest = key_digest(key or "")
-        found = None
-        for entry in self.load():
-            if hmac.compare_digest(entry.hash, digest):
-                found = entry
-        return found
+        return match(self.load(), key)
+
+
+def match(keys: Iterable[ApiKey], key: str) -> ApiKey | None:
+    """The entry whose digest is ``key``'s, or None.
+
+    Every entry is compared, with :func:`hmac.compare_digest` over equal-length
+    digests, so the time taken does not tell which entry matched, or whether any did.
+    """
+    digest = key_digest(key or "")
+    found = None
+    for entry in keys:
+        if hmac.compare_digest(entry.hash, digest):
+            found = entry
+    return found

@@ -20,7 +20,7 @@ from app import tasks
 from app.auth import Principal, scope
 from app.db import DiagnosisRow, JobRow, RecordRow, utcnow
 from app.jobs import new_id
-from app.problems import Problem, field_problem
+from app.problems import Problem, field_problem, input_problem
 from app.routes.common import (PROBLEM_RESPONSES, decode_cursor, in_db, json_response, page,
                                resolve_gearbox_field, wants_png)
 from app.schemas import (Accepted, AssetList, Diagnosis, DiagnosisList, DiagnosisMetadata, Spectrum, Trend)
@@ -346,7 +346,7 @@ async def _spectrum(request: Request, diagnosis_id: str, which: str, fmax_hz: fl
         spectrum = await runner.submit("spectrum", tasks.record_spectrum, row.record_sha256, row.request_metadata,
                                        which, fmax_hz, SPECTRUM_MAX_POINTS)
     except InputError as exc:
-        raise field_problem(exc.field, exc.message, prefix=("query",)) from None
+        raise input_problem(exc, prefix=("query",)) from None
     except BrokenProcessPool:
         raise Problem(503, "a worker process died while computing the spectrum; retry", slug="unavailable") from None
     except OSError:

@@ -14,8 +14,8 @@ from sqlalchemy import func, select
 
 from app.auth import Principal, scope
 from app.db import JobRow, SimulationRow, TemplateSetRow
-from app.jobs import ACTIVE, new_id
-from app.problems import Problem, field_problem
+from app.jobs import ACTIVE, active_template_job, new_id, new_template_job
+from app.problems import Problem, field_problem, input_problem
 from app.routes.common import PROBLEM_RESPONSES, decode_cursor, in_db, json_response, page, resolve_gearbox_field
 from app.schemas import (Accepted, Kinematics, KinematicsRequest, PresetList, Simulation, SimulationRequest,
                          TemplateRequest, TemplateSet, TemplateSetList)
@@ -84,7 +84,7 @@ async def post_simulation(request: Request, body: SimulationRequest,
     try:
         check_sampling(gearbox, body.speed_rpm, body.fs_hz, body.duration_s)
     except InputError as exc:
-        raise field_problem(exc.field, exc.message, prefix=("body",)) from None
+        raise input_problem(exc, prefix=("body",)) from None
     params = {**body.model_dump(mode="json"), "gearbox_resolved": gearbox.to_dict()}
     row = await in_db(request, _create_simulation, principal, params, settings.job_quota_per_key, write=True)
     runner = request.app.state.runner
@@ -179,15 +179,12 @@ def _template_request(session: Any, principal: Principal, key: str, params: dict
     existing = session.get(TemplateSetRow, key)
     if existing is not None:
         return existing, None
-    runner_job = session.scalars(select(JobRow).where(JobRow.kind == "template", JobRow.dedup_key == key,
-                                                      JobRow.status.in_(ACTIVE))).first()
-    if runner_job is None:
+    job = active_template_job(session, key)
+    if job is None:
         _check_quota(session, principal, quota)
-        runner_job = JobRow(id=new_id("job"), kind="template", status="queued", progress=0.0, params=params,
-                            dedup_key=key, owner=principal.name, result_url=f"/v1/templates/{key}", attempts=0)
-        session.add(runner_job)
+        job = new_template_job(session, key, params, owner=principal.name)
         session.commit()
-    return None, runner_job
+    return None, job
 
 
 @router.post("/templates", status_code=201, response_model=TemplateSet, tags=["templates"],
@@ -215,7 +212,7 @@ async def post_templates(request: Request, body: TemplateRequest, principal: Pri
     try:
         check_sampling(gearbox, body.speed_rpm, body.fs_hz, duration)
     except InputError as exc:
-        raise field_problem(exc.field, exc.message, prefix=("body",)) from None
+        raise input_problem(exc, prefix=("body",)) from None
     power = body.power_kw if body.power_kw is not None else gearbox.rated_power_w / 1e3
     key = bank_key(gearbox, body.speed_rpm, power, body.fs_hz, duration, degrees)
     params = {"gearbox": gearbox.to_dict(), "speed_rpm": body.speed_rpm, "power_kw": power, "fs_hz": body.fs_hz,
