@@ -364,7 +364,7 @@ class JobRunner:
             template = session.scalars(select(JobRow).where(JobRow.id == template.id).with_for_update()).one()
             if template.status in TERMINAL:
                 # it finished just now: match again at once (a failed build fails this diagnosis next time)
-                row.status, row.depends_on = "queued", None
+                row.status, row.depends_on, row.progress = "queued", None, 0.95
             else:
                 row.depends_on = template.id
             row.params = {**row.params, "waited_for": waited + [key]}
@@ -426,9 +426,10 @@ class JobRunner:
             job = session.scalars(select(JobRow).where(JobRow.id == job_id).with_for_update()).one()
             if job.status == "running":
                 job.status, job.progress, job.finished_at = "done", 1.0, utcnow()
-            # the diagnoses that waited on this bank are matched again
+            # the diagnoses that waited on this bank are matched again; their progress stays where the
+            # templates took it (0.05 + 0.9 x 1), so that it never goes back
             session.execute(update(JobRow).where(JobRow.depends_on == job_id, JobRow.status == "running")
-                            .values(status="queued", depends_on=None))
+                            .values(status="queued", depends_on=None, progress=0.95))
             session.commit()
         self._notify(job_id)
 
