@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 from pathlib import Path
@@ -102,18 +101,24 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
-def max_upload_bytes() -> int:
-    """The size limit of a record [bytes]: ``PLANETSCOPE_MAX_UPLOAD_MB`` (default 64) MiB."""
+def settings() -> Any:
+    """The ``PLANETSCOPE_*`` settings (:mod:`app.settings`); a bad one is an error naming the variable."""
+    from pydantic import ValidationError
+
+    from app.settings import Settings
     from model.errors import InputError
 
-    raw = os.environ.get("PLANETSCOPE_MAX_UPLOAD_MB", "64")
     try:
-        mb = float(raw)
-    except ValueError:
-        raise InputError("PLANETSCOPE_MAX_UPLOAD_MB", f"must be a number of MiB, got {raw!r}") from None
-    if not (math.isfinite(mb) and mb > 0):
-        raise InputError("PLANETSCOPE_MAX_UPLOAD_MB", f"must be a positive number of MiB, got {raw!r}")
-    return int(mb * 2 ** 20)
+        return Settings()
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        name = "PLANETSCOPE_" + str(first["loc"][0]).upper() if first.get("loc") else "PLANETSCOPE_*"
+        raise InputError(name, f"{first['msg']}, got {first.get('input')!r}") from None
+
+
+def max_upload_bytes() -> int:
+    """The size limit of a record [bytes]: ``PLANETSCOPE_MAX_UPLOAD_MB`` (default 64) MiB."""
+    return settings().max_upload_bytes
 
 
 def read_record_file(path: Path, *, format: str | None, channel: str | None, fs_hz: float | None,
@@ -150,15 +155,11 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
-def data_dir() -> Path:
-    """``PLANETSCOPE_DATA_DIR`` (default ``./data``): database, stored records, template cache."""
-    return Path(os.environ.get("PLANETSCOPE_DATA_DIR", "data"))
-
-
 def template_cache() -> Any:
+    """The template cache of ``PLANETSCOPE_DATA_DIR`` (default ``./data``), the service's own."""
     from model.templates import TemplateCache
 
-    return TemplateCache(data_dir() / "templates")
+    return TemplateCache(settings().templates_dir)
 
 
 class _ProgressBar:
@@ -222,8 +223,8 @@ def _key_store() -> Any:
     from app.keys import KeyStore
     from model.errors import InputError
 
-    path = os.environ.get("PLANETSCOPE_API_KEYS_FILE")
-    if not path:
+    path = settings().api_keys_file
+    if path is None:
         raise InputError("PLANETSCOPE_API_KEYS_FILE", "set it to the keys file's path (it is created if absent)")
     return KeyStore(path)
 
@@ -258,20 +259,15 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     from app import logs
     from app.auth import is_loopback
     from app.main import create_app
-    from app.settings import Settings
 
-    try:
-        settings = Settings()
-    except ValueError as exc:
-        print(f"error: settings: {exc}", file=sys.stderr)
-        return 2
-    if settings.api_keys_file is None and not is_loopback(args.host):
+    config = settings()
+    if config.api_keys_file is None and not is_loopback(args.host):
         print(f"error: --host {args.host}: the service has no API keys (PLANETSCOPE_API_KEYS_FILE is unset) and "
               "serves only a loopback address without them; create keys with 'planetscope keys create' and set "
               "PLANETSCOPE_API_KEYS_FILE, or bind 127.0.0.1", file=sys.stderr)
         return 2
-    logs.configure(settings.log_level)
-    if settings.api_keys_file is None:
+    logs.configure(config.log_level)
+    if config.api_keys_file is None:
         print(f"planetscope: no API keys configured; serving without authentication on {args.host} (loopback only)",
               file=sys.stderr)
     import signal
@@ -279,9 +275,9 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     # uvicorn re-raises the SIGTERM it handled once its graceful shutdown is done; exit 0 instead, so that
     # interpreter clean-up (the worker pool's semaphores) runs and supervisors see a clean stop
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
-    uvicorn.run(create_app(settings), host=args.host, port=args.port, log_config=None, access_log=False,
+    uvicorn.run(create_app(config), host=args.host, port=args.port, log_config=None, access_log=False,
                 timeout_graceful_shutdown=args.graceful_timeout_s, server_header=False,
-                limit_concurrency=settings.max_connections, timeout_keep_alive=5)
+                limit_concurrency=config.max_connections, timeout_keep_alive=5)
     return 0
 
 

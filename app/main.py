@@ -29,7 +29,7 @@ from app.metrics import Metrics
 from app.problems import PROBLEM_TYPES, Problem, problem_response
 from app.schemas import Health, ProblemDetail, Readiness
 from app.settings import Settings
-from app.storage import RecordStore, sweep_temporary
+from app.storage import RecordStore, sweep_temporary, writable
 
 log = logging.getLogger("planetscope.http")
 
@@ -282,15 +282,8 @@ def _readiness(app: FastAPI) -> dict[str, str]:
     except Exception as exc:  # noqa: BLE001 - reported, not raised
         checks["database"] = f"unusable: {type(exc).__name__}"
     settings: Settings = app.state.settings
-    try:
-        settings.templates_dir.mkdir(parents=True, exist_ok=True)
-        probe = settings.templates_dir / ".ready-probe"
-        probe.write_bytes(b"ok")
-        probe.unlink()
-        checks["template_cache"] = "ok"
-    except OSError as exc:
-        checks["template_cache"] = f"not writable: {exc.strerror}"
-    checks["record_store"] = "ok" if app.state.records.usable() else "not writable"
+    checks["template_cache"] = writable(settings.templates_dir) or "ok"
+    checks["record_store"] = writable(settings.records_dir) or "ok"
     runner: JobRunner = app.state.runner
     broken = getattr(runner.pool, "_broken", False)
     checks["workers"] = ("ok" if runner.ready and not broken

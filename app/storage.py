@@ -62,6 +62,18 @@ def sweep_temporary(root: Path, max_age_s: float = 3600.0) -> int:
     return removed
 
 
+def writable(folder: Path) -> str | None:
+    """None when ``folder`` exists (or can be made) and takes a file, else why not (for /readyz)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        probe = folder / ".ready-probe"
+        probe.write_bytes(b"ok")
+        probe.unlink()
+        return None
+    except OSError as exc:
+        return f"not writable: {exc.strerror or exc}"
+
+
 class RecordStore:
     """Raw uploads by SHA-256."""
 
@@ -90,11 +102,4 @@ class RecordStore:
 
     def usable(self) -> bool:
         """Whether the store can be written (for /readyz)."""
-        try:
-            self.root.mkdir(parents=True, exist_ok=True)
-            probe = self.root / ".ready-probe"
-            probe.write_bytes(b"ok")
-            probe.unlink()
-            return True
-        except OSError:
-            return False
+        return writable(self.root) is None

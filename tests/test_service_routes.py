@@ -272,12 +272,9 @@ def test_the_analysis_refusal_is_a_4xx_and_stores_nothing(client):
     noise = np.random.default_rng(7).normal(size=int(30 * FS_HZ)).astype("<f4").tobytes()
     before = client.get("/v1/diagnoses", params={"limit": 500}).json()["items"]
     answer = post_record(client, noise, filename="r.f32le", speed_rpm=None, asset_id="WTG-NOISE")
-    if answer.status_code == 201:
-        # the estimator may lock onto a noise peak; then the answer must still be a diagnosis, never a 5xx
-        assert answer.json()["status"] == "done"
-    else:
-        assert_problem(answer, 422, "record")
-        assert client.get("/v1/diagnoses", params={"limit": 500}).json()["items"] == before
+    # this seed's noise has no line structure the speed estimator accepts (seen: "give speed_rpm")
+    assert "speed_rpm" in assert_problem(answer, 422, "record")["detail"]
+    assert client.get("/v1/diagnoses", params={"limit": 500}).json()["items"] == before
 
 
 def test_wrong_content_type_size_and_encoding(client, record_bytes):

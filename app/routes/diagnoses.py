@@ -216,7 +216,7 @@ async def post_diagnosis(
                                           f" at {meta.speed_rpm:g} rpm); the fault lines need at least 5: record at "
                                           f"least {300.0 / meta.speed_rpm:.1f} s", prefix=("body",),
                                 slug="invalid-record")
-    sha = hashlib.sha256(data).hexdigest()
+    sha = parsed.sha256                        # read_record hashed the raw bytes
     dedup = _dedup_key(meta.asset_id, meta.measured_at, sha)
     # a repeat, or a 409, is answered before anything is written
     earlier = await in_db(request, _existing, principal.name, idempotency_key, dedup)
