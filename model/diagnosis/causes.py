@@ -37,6 +37,7 @@ over families weighs the evidences by the family priors. The broad
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -179,6 +180,8 @@ class Templates:
     path: np.ndarray
     bands: np.ndarray
     meta: list  # the members' own fields (cause, planets, degree, asymmetry, ...)
+    # each family grid of these templates, made once (:func:`families`; keyed by ``relative_bands``)
+    family_grids: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     def index(self, cause: str, planets: int | None = None) -> list[int]:
         """The members of a cause (looseness: with ``planets`` loose planets; all: N), by degree."""
@@ -191,7 +194,16 @@ class Templates:
 
 
 def templates_of(bank: TemplateBank, observation: Observation) -> Templates:
-    """The bank's members in the observation's orders and bands."""
+    """The bank's members in the observation's orders and bands, made once per bank and orders/bands (kept in
+    the bank's ``derived``: a warm worker reads a bank's members once, not at every record)."""
+    key = ("templates", observation.orders, observation.band_names)
+    found = bank.derived.get(key)
+    if found is None:
+        found = bank.derived[key] = _templates_of(bank, observation)
+    return found
+
+
+def _templates_of(bank: TemplateBank, observation: Observation) -> Templates:
     etas = tuple(sorted(bank.members[0]["by_eta"], key=float))
     fault = np.empty((len(bank.members), len(etas), len(observation.orders)))
     path = np.empty((len(bank.members), len(etas), PATH_LINES))
@@ -247,8 +259,7 @@ def rice_log_likelihood(
     per-line model error ε. The common scale error c = exp(σ_c z), z ~ N(0, 1),
     is integrated out by Gauss–Hermite quadrature.
     """
-    z, w = np.polynomial.hermite_e.hermegauss(nodes)
-    w = w / w.sum()
+    z, w = _gauss_hermite(nodes)
     a = observed[None, None, :]
     nu = np.exp(common * z)[None, :, None] * expected[:, None, :]
     s2 = noise_scale[None, None, :] ** 2 + (per_line * nu) ** 2
@@ -256,6 +267,13 @@ def rice_log_likelihood(
     log_p = (np.log(a) - np.log(s2) - (a**2 + nu**2) / (2 * s2) + np.log(special.i0e(x)) + x).sum(axis=2)
     peak = log_p.max(axis=1, keepdims=True)
     return (peak + np.log(np.exp(log_p - peak) @ w[:, None]))[:, 0]
+
+
+@functools.cache
+def _gauss_hermite(nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """The nodes z and normalised weights of Gauss–Hermite quadrature against N(0, 1)."""
+    z, w = np.polynomial.hermite_e.hermegauss(nodes)
+    return z, w / w.sum()
 
 
 @dataclass
@@ -406,7 +424,15 @@ CHANGE_PRIOR = {
 
 def families(t: Templates, relative_bands: bool = False) -> dict[str, FamilyGrid]:
     """Every family's grid; ``relative_bands``: the bands as changes from the healthy member (for a change since
-    a baseline, whose bands are the turbine's own)."""
+    a baseline, whose bands are the turbine's own). Made once per templates (the grids are read, never
+    changed, by :func:`posterior`)."""
+    found = t.family_grids.get(relative_bands)
+    if found is None:
+        found = t.family_grids[relative_bands] = _families(t, relative_bands)
+    return found
+
+
+def _families(t: Templates, relative_bands: bool) -> dict[str, FamilyGrid]:
     n = t.bank.gearbox.gears.planets
     out = {cause: linear_family(t, cause) for cause in ("healthy", "load_sharing", "torque_ripple")}
 

@@ -25,7 +25,7 @@ import tempfile
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -293,6 +293,9 @@ class TemplateBank:
     build_seconds: float
     model_version: str = MODEL_VERSION
     analysis_version: str = ANALYSIS_VERSION
+    #: what the diagnosis derives from the members, made once per bank (model.diagnosis.causes.templates_of);
+    #: not part of the bank's value, never stored
+    derived: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
     @property
     def etas(self) -> tuple[float, ...]:
