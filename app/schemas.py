@@ -209,6 +209,11 @@ class SeverityOut(BaseModel):
     eccentric_distance_mm: float | None = Field(None, description="outer-ring eccentric distance [mm]")
     state: Literal["normal", "watch", "alarm"] | None = Field(None, description="the looseness verdict")
     confidence: float | None = Field(None, description="posterior probability of the state")
+    exceedance: dict[str, float] | None = Field(
+        None,
+        description="posterior probability that the degree is at or above each threshold ('watch', 'alarm'); "
+        "watch is raised from 0.3 though the median is below it",
+    )
     method: str | None = None
     template_set_id: str | None = None
     causes: list[Cause] = Field(default_factory=list, description="the competing causes, most probable first")

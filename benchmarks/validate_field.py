@@ -290,6 +290,11 @@ def _banks(prepared: Any) -> list:
     return out
 
 
+def _exceedance(s: Any, degree: float) -> float:
+    post = s.posterior
+    return float(post.degree_posterior[post.degree_grid >= degree].sum()) if post is not None else float("nan")
+
+
 def verdict(x: np.ndarray, power_kw: float | None, baseline: dict[str, Any] | None = None) -> dict[str, Any]:
     """The estimator's answer for one record, as the service gives it, with the nominal gearbox."""
     prepared = prepare(x, FS_HZ, NOMINAL, speed_rpm=SPEED_RPM, power_kw=power_kw)
@@ -308,6 +313,12 @@ def verdict(x: np.ndarray, power_kw: float | None, baseline: dict[str, Any] | No
         "planets": loose.get("loose_planets"),
         "beyond": s.beyond_loss_of_contact,
         "power_estimate_kw": s.power.get("estimate_kw"),
+        # the posterior mass at or above each state boundary (the degree mixture, all causes)
+        "p_watch": _exceedance(s, 20.0),
+        "p_alarm": _exceedance(s, 50.0),
+        # the looseness cause's own estimate: its degree if it is looseness
+        "degree_if_loose": loose.get("degree_percent"),
+        "interval_if_loose": loose.get("interval_percent"),
     }
     # the record's path features beside the healthy template's at every η (to measure their spread)
     obs = causes.observe(prepared.matching, N)
@@ -486,6 +497,20 @@ def binomial_band(n: int, p: float) -> float:
     return 2.0 * math.sqrt(p * (1.0 - p) / n) if n else float("nan")
 
 
+def _if_loose(cell: list[dict[str, Any]], mode: str) -> str:
+    """The looseness cause's own degree (its estimate were the cause known to be looseness): MAE and how often its
+    90 % interval covers the truth; '—' for healthy records."""
+    if not cell or not cell[0]["faults"]:
+        return "—"
+    errs, cov = [], 0
+    for r in cell:
+        v = r[mode]
+        degree, interval = v.get("degree_if_loose"), v.get("interval_if_loose")
+        errs.append(abs((degree or 0.0) - r["degree_true"]))
+        cov += bool(interval) and interval[0] - 1e-9 <= r["degree_true"] <= interval[1] + 1e-9
+    return f"{np.mean(errs):.1f}, {cov}/{len(cell)}"
+
+
 def single_report(rows: list[dict[str, Any]]) -> tuple[str, list[list[str]]]:
     """Tables of the single-record study and its rows of the goals table."""
     out = []
@@ -529,6 +554,12 @@ def single_report(rows: list[dict[str, Any]]) -> tuple[str, list[list[str]]]:
                 "met" if mae <= 8.0 else "**not met**",
             ],
             [
+                f"(for reading the two above) the looseness cause's own degree, one or two planets: "
+                f"MAE, intervals covering — {label}",
+                _if_loose([r for r in equal if r["kind"] in ("one", "two")], mode),
+                "information",
+            ],
+            [
                 f"90 % intervals cover the truth 85–95 % — {label}",
                 f"{100 * c:.1f} % ± {100 * binomial_band(len(cov), c):.1f} (n = {len(cov)})",
                 "met" if 0.85 <= c <= 0.95 else "**not met**",
@@ -562,6 +593,7 @@ def single_report(rows: list[dict[str, Any]]) -> tuple[str, list[list[str]]]:
                         pl,
                         f"{np.mean(e):.1f} / {np.max(e):.1f}",
                         f"{cv}/{len(cell)}",
+                        _if_loose(cell, mode),
                     ]
                 )
         out.append(
@@ -576,6 +608,7 @@ def single_report(rows: list[dict[str, Any]]) -> tuple[str, list[list[str]]]:
                     "planet count right",
                     "MAE / max error [points]",
                     "interval covers",
+                    "if looseness: MAE, covers",
                 ],
                 body,
             )
@@ -726,34 +759,44 @@ def main() -> int:
     ap.add_argument("--out", default=str(ROOT / "docs" / "validation-field.md"))
     ap.add_argument("--json", help="write every case to this file")
     ap.add_argument("--only", choices=("single", "baselines"), help="run one study (the report is partial)")
+    ap.add_argument(
+        "--from-json",
+        help="write the report from the cases a run saved with --json (no simulation; the report "
+        "then states the run's own wall time and commit)",
+    )
     args = ap.parse_args()
-    started = time.perf_counter()
-    cache = TemplateCache(args.cache)
-    built = ensure_banks(cache, args.workers)
-    singles = single_jobs(args.quick) if args.only != "baselines" else []
-    turbines = turbine_jobs(args.quick) if args.only != "single" else []
-    rows: list[dict[str, Any]] = []
-    done: list[dict[str, Any]] = []
-    with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(args.cache,)) as pool:
-        futures = [pool.submit(run_turbine, j) for j in turbines] + [pool.submit(run_single, j) for j in singles]
-        for f in tqdm(as_completed(futures), total=len(futures), desc="records", file=sys.stderr):
-            r = f.result()
-            (done if "later" in r else rows).append(r)
-    rows.sort(key=lambda r: r["index"])
-    done.sort(key=lambda r: r["index"])
-    wall = time.perf_counter() - started
-    if args.json:
-        Path(args.json).write_text(json.dumps({"single": rows, "turbines": done}, indent=1))
+    if args.from_json:
+        saved = json.loads(Path(args.from_json).read_text())
+        rows, done = saved["single"], saved["turbines"]
+        wall, built, git, now = saved["wall_s"], saved["built"], saved["git"], saved["generated"]
+    else:
+        started = time.perf_counter()
+        cache = TemplateCache(args.cache)
+        built = ensure_banks(cache, args.workers)
+        singles = single_jobs(args.quick) if args.only != "baselines" else []
+        turbines = turbine_jobs(args.quick) if args.only != "single" else []
+        rows, done = [], []
+        with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(args.cache,)) as pool:
+            futures = [pool.submit(run_turbine, j) for j in turbines] + [pool.submit(run_single, j) for j in singles]
+            for f in tqdm(as_completed(futures), total=len(futures), desc="records", file=sys.stderr):
+                r = f.result()
+                (done if "later" in r else rows).append(r)
+        rows.sort(key=lambda r: r["index"])
+        done.sort(key=lambda r: r["index"])
+        wall, git = time.perf_counter() - started, _git()
+        now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
+        if args.json:
+            saved = {"single": rows, "turbines": done, "wall_s": wall, "built": built, "git": git, "generated": now}
+            Path(args.json).write_text(json.dumps(saved, indent=1))
     single_text, single_goals = single_report(rows)
     base_text, base_goals = baseline_report(done)
     ranges = _table(["quantity", "drawn", "range"], [[k, kind, str(v)] for k, (kind, v) in PERTURBED.items()])
-    now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
     n_records = len(rows) + sum(bl.MIN_RECORDS + len(t.get("later", [])) for t in done)
     built_text = ", ".join(f"{k} {v:.0f} s" for k, v in built.items()) or "none, all found in the cache"
     doc = f"""# Validation on records from a perturbed world
 
 Generated by `python -m benchmarks.validate_field{" --quick" if args.quick else ""}` on {now}; {cpu_model()},
-{os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}, git {_git()}; wall time
+{os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}, git {git}; wall time
 **{wall / 60:.1f} min** for {n_records} simulated records (banks built this run: {built_text}).
 
 The templates are the nominal gearbox's (ideal: docs/model.md §12 with every error zero). Every

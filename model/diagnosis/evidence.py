@@ -153,6 +153,13 @@ def evidence_sentences(
         ev.append(
             f"The turbine's baseline does not cover this record: {base['reason']}; the state is this record's alone."
         )
+    if severity.raised_by_risk:
+        what = "the change's" if base and base.get("covered") else "the"
+        ev.append(
+            f"The median of {what} degree is below the watch threshold, but the degree reaches it with "
+            f"probability {severity.exceedance['watch']:.2f}: watch, for a closer look (a later record, the "
+            f"turbine's baseline) before the fault has time to grow."
+        )
     ev.append(f"State {severity.state} with probability {severity.confidence:.2f}.")
     planet = severity.planet
     if planet.get("observable") and planet.get("planets"):

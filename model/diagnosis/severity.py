@@ -83,6 +83,10 @@ class Severity:
     single_record_state: str | None = None
     posterior: CausePosterior | None = field(default=None, repr=False)
     gain: float = 1.0
+    #: the posterior probability that the degree is at or above each state's threshold
+    exceedance: dict[str, float] = field(default_factory=dict)
+    #: the state was raised to watch by :data:`WATCH_PROBABILITY` (the median is below the threshold)
+    raised_by_risk: bool = False
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -101,6 +105,7 @@ class Severity:
             "planet": self.planet,
             "baseline": self.baseline,
             "single_record_state": self.single_record_state,
+            "exceedance": self.exceedance,
         }
 
 
@@ -217,6 +222,12 @@ def _banks_templates(obs: Observation, banks: Sequence[tuple[float, Sequence[tup
     return [(power, blend([(templates_of(bank, obs), w) for bank, w in parts])) for power, parts in banks]
 
 
+#: A record whose median degree is below the watch threshold is still ``watch`` when the degree reaches the
+#: threshold with at least this probability: where one record cannot tell a loose planet from a benign cause
+#: (docs/severity-notes.md § The state), the verdict asks for a closer look rather than wait for certainty.
+#: ``alarm`` keeps the stricter rule (the median at or above the alarm threshold: more likely than not).
+WATCH_PROBABILITY = 0.3
+
 #: With a baseline, a significant change whose looseness probability is at least this, and whose 90 % interval
 #: reaches the watch threshold, is watch though its median is below it (docs/severity-notes.md § Baselines).
 CHANGE_WATCH_PROBABILITY = 0.9
@@ -253,7 +264,14 @@ def estimate_severity(
     beyond = lost_contact_from is not None and median >= lost_contact_from
     if beyond:
         hi = 100.0
+    exceedance = {
+        "watch": float(mix[grid >= thresholds.watch].sum()),
+        "alarm": float(mix[grid >= thresholds.alarm].sum()),
+    }
     state = thresholds.state(median)
+    raised_by_risk = state == "normal" and exceedance["watch"] >= WATCH_PROBABILITY
+    if raised_by_risk:
+        state = "watch"
     region = {
         "normal": grid < thresholds.watch,
         "watch": (grid >= thresholds.watch) & (grid < thresholds.alarm),
@@ -283,6 +301,8 @@ def estimate_severity(
         goodness_of_fit=post.goodness,
         posterior=post,
         gain=float(post.goodness.get("gain", 1.0)),
+        exceedance=exceedance,
+        raised_by_risk=raised_by_risk,
     )
     if baseline is not None:
         templates = _banks_templates(obs, banks)
@@ -303,6 +323,13 @@ def estimate_severity(
                 severity.baseline["raised_by_change"] = True
             grid = severity.baseline["_grid"]
             mix = severity.baseline.pop("_posterior")
+            severity.exceedance = {
+                "watch": float(mix[grid >= thresholds.watch].sum()),
+                "alarm": float(mix[grid >= thresholds.alarm].sum()),
+            }
+            severity.raised_by_risk = severity.state == "normal" and severity.exceedance["watch"] >= WATCH_PROBABILITY
+            if severity.raised_by_risk:
+                severity.state = "watch"
             region = {
                 "normal": grid < thresholds.watch,
                 "watch": (grid >= thresholds.watch) & (grid < thresholds.alarm),

@@ -15,7 +15,7 @@ from scipy import signal
 from model import Gearbox, ManufacturingErrors, simulate
 from model.diagnosis.analysis import analyze
 from model.diagnosis.causes import NOISE_READ_FACTOR
-from model.diagnosis.severity import Thresholds, estimate_severity
+from model.diagnosis.severity import WATCH_PROBABILITY, Thresholds, estimate_severity
 from model.errors import InputError
 from model.signal.lines import CARRIER_ORDERS, lines, noise_floor, read_line, search_width
 from model.signal.spectra import window_of
@@ -117,6 +117,20 @@ def test_load_sharing_asymmetry_is_not_called_loose(records, bank_12rpm, name, k
     assert sev.causes[0]["cause"] == "load_sharing" and sev.causes[0]["probability"] > 0.6
     lo, hi = _cause(sev, "load_sharing")["parameter"]["k_gamma_interval"]
     assert lo <= k_gamma <= hi
+
+
+def test_a_planet_that_may_be_loose_to_watch_level_is_watch(records, bank_12rpm):
+    """35 % on planet 2 at 20 dB. One record cannot tell a loose planet from unequal load sharing (their line
+    patterns are alike; they differ in size: docs/severity-notes.md § The state), so neither cause wins clearly
+    and the median degree sits at 0 %, below the watch threshold. But the degree reaches that threshold with a
+    probability of about one half: the state is watch, and the evidence says why, where the median alone said
+    normal."""
+    sev = _severity(_with_noise(records["loose35"], 20.0, 1), bank_12rpm)
+    assert sev.degree_percent < Thresholds().watch
+    assert sev.exceedance["watch"] >= WATCH_PROBABILITY
+    assert sev.state == "watch" and sev.raised_by_risk
+    assert any("reaches it with probability" in sentence for sentence in sev.evidence)
+    assert sev.as_dict()["exceedance"] == sev.exceedance
 
 
 def test_torque_ripple_is_named_and_sized(records, bank_12rpm):
