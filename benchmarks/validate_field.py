@@ -554,7 +554,7 @@ def single_report(rows: list[dict[str, Any]]) -> tuple[str, list[list[str]]]:
                 "met" if mae <= 8.0 else "**not met**",
             ],
             [
-                f"(for reading the two above) the looseness cause's own degree, one or two planets: "
+                f"(beside the MAE and interval goals) the looseness cause's own degree, one or two planets: "
                 f"MAE, intervals covering — {label}",
                 _if_loose([r for r in equal if r["kind"] in ("one", "two")], mode),
                 "information",
