@@ -209,14 +209,15 @@ def with_errors(
     """The gearbox with the error pattern scaled so that its static K_γ at ``power_kw`` is the target,
     the K_γ it has and the scale [m]; with ``scale`` given, those errors (a turbine keeps its errors).
 
-    Secant steps on K_γ − 1 ∝ scale (linear within a few %), capped at errors of 1 mm; the K_γ
+    Secant steps on K_γ − 1 ∝ scale (linear within a few %), capped at 1 mm with the run-out; the K_γ
     of the errors returned is computed for them (a pattern at low power reaches a target with
     smaller errors).
     """
     if scale is not None:
         fixed = dataclasses.replace(box, errors=_errors(w, scale))
         return fixed, static_k_gamma(fixed, power_kw), scale
-    top = 1e-3 / max(abs(p) for p in w["pattern"])
+    # the pin displacement the gearbox allows (1 mm) holds the pin error and the carrier run-out together
+    top = (1e-3 - w["runout_m"]) / max(abs(p) for p in w["pattern"])
     target = w["k_gamma_target"]
     scale, k = 0.3e-3, 1.0
     for _ in range(8):
@@ -344,7 +345,7 @@ def verdict(x: np.ndarray, power_kw: float | None, baseline: dict[str, Any] | No
 
 def run_single(job: dict[str, Any]) -> dict[str, Any]:
     """One single-record case: a turbine world, a record, diagnosed with and without its power."""
-    rng = np.random.default_rng([SEED, 1, job["index"]])
+    rng = np.random.default_rng([job.get("seed", SEED), 1, job["index"]])
     w = draw_world(rng, K_GAMMA_HEALTHY if not job["faults"] else K_GAMMA_LOOSE)
     r = draw_record(rng, w)
     faults = {int(k): float(v) for k, v in job["faults"].items()}
@@ -368,7 +369,7 @@ def run_single(job: dict[str, Any]) -> dict[str, Any]:
 
 def run_turbine(job: dict[str, Any]) -> dict[str, Any]:
     """One turbine of the baseline study: five healthy baseline records, then later healthy and loose ones."""
-    rng = np.random.default_rng([SEED, 2, job["index"]])
+    rng = np.random.default_rng([job.get("seed", SEED), 2, job["index"]])
     w = draw_world(rng, K_GAMMA_HEALTHY)
     readings = []
     # the turbine's pin and tooth errors, tuned once at the middle of its power range and kept
@@ -401,8 +402,8 @@ def run_turbine(job: dict[str, Any]) -> dict[str, Any]:
 # ------------------------------------------------------------------ the cases
 
 
-def single_jobs(quick: bool) -> list[dict[str, Any]]:
-    rng = np.random.default_rng([SEED, 0])
+def single_jobs(quick: bool, seed: int = SEED) -> list[dict[str, Any]]:
+    rng = np.random.default_rng([seed, 0])
     counts = (
         {"healthy": 16, "one": 16, "two": 6, "all": 6, "two unequal": 4}
         if quick
@@ -426,13 +427,19 @@ def single_jobs(quick: bool) -> list[dict[str, Any]]:
                 d = float(rng.uniform(*DEGREES))
                 faults = {p: d for p in range(1, N + 1)}
             jobs.append(
-                {"index": len(jobs), "kind": kind, "faults": faults, "degree_true": max(faults.values(), default=0.0)}
+                {
+                    "index": len(jobs),
+                    "seed": seed,
+                    "kind": kind,
+                    "faults": faults,
+                    "degree_true": max(faults.values(), default=0.0),
+                }
             )
     return jobs
 
 
-def turbine_jobs(quick: bool) -> list[dict[str, Any]]:
-    rng = np.random.default_rng([SEED, 3])
+def turbine_jobs(quick: bool, seed: int = SEED) -> list[dict[str, Any]]:
+    rng = np.random.default_rng([seed, 3])
     jobs = []
     for i in range(4 if quick else 12):
         later: list[dict[int, float]] = [{}, {}, {}]
@@ -440,7 +447,7 @@ def turbine_jobs(quick: bool) -> list[dict[str, Any]]:
             later.append({int(rng.integers(1, N + 1)): float(rng.uniform(20.0, 60.0))})
         d = float(rng.uniform(20.0, 60.0))
         later.append({p: d for p in range(1, N + 1)})  # every planet loose: symmetric, the hardest
-        jobs.append({"index": i, "later": later})
+        jobs.append({"index": i, "seed": seed, "later": later})
     return jobs
 
 
@@ -661,11 +668,27 @@ def feature_spread(rows: list[dict[str, Any]]) -> str:
         ]
         for k, v in diffs.items()
     ]
+    complete = [r for r in healthy if list(r["given"]["features"]["band_names"]) == names]
+    correlations = []
+    if len(complete) > 3 and len(names) > 1:
+        dev = []
+        for r in complete:
+            f = r["given"]["features"]
+            i = int(np.argmin(np.abs(np.log(f["etas"]) - math.log(r["eta"]))))
+            dev.append(np.subtract(f["bands"], f["template_bands"][i]))
+        corr = np.corrcoef(np.array(dev).T)
+        correlations = [f"{a}–{b} {corr[i, j]:+.2f}" for i, a in enumerate(names) for j, b in enumerate(names) if i < j]
     spreads = ", ".join(f"{n} {causes.BAND_ERROR.get(n, causes.BAND_ERROR_DEFAULT):g}" for n in names)
     used = (
         f"The estimator assumes spreads (BAND_ERROR) of {spreads} and {causes.PATH_SHAPE_ERROR:g} for the "
         f"shape (PATH_SHAPE_ERROR)."
     )
+    if correlations:
+        assumed = ", ".join(f"{a}–{b} {rho:+.2f}" for (a, b), rho in causes.BAND_ERROR_CORRELATION.items())
+        used += (
+            f" The band deviations' correlations over the {len(complete)} records holding every band: "
+            f"{', '.join(correlations)}; the estimator assumes {assumed} (BAND_ERROR_CORRELATION), the rest 0."
+        )
     header = ["feature (log)", "n", "mean", "standard deviation", "RMS (what the likelihood needs)", "largest"]
     return _table(header, rows_out) + "\n\n" + used
 
@@ -743,12 +766,21 @@ def baseline_report(turbines: list[dict[str, Any]]) -> tuple[str, list[list[str]
 
 
 def _git() -> str:
+    """The commit, and whether the model or this script differed from it (a run of uncommitted code says so)."""
     try:
-        return subprocess.run(
+        head = subprocess.run(
             ["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True
+        ).stdout.strip()
+        changed = subprocess.run(
+            ["git", "status", "--porcelain", "--", "model", "benchmarks"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
         ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+    return f"{head} with uncommitted changes" if changed else head
 
 
 def main() -> int:
@@ -758,6 +790,13 @@ def main() -> int:
     ap.add_argument("--cache", default=DEFAULT_CACHE, help="template cache directory (banks are kept)")
     ap.add_argument("--out", default=str(ROOT / "docs" / "validation-field.md"))
     ap.add_argument("--json", help="write every case to this file")
+    ap.add_argument(
+        "--seed",
+        type=int,
+        default=SEED,
+        help="another draw of the world (the estimator's constants are measured on "
+        "one seed and validated on the default)",
+    )
     ap.add_argument("--only", choices=("single", "baselines"), help="run one study (the report is partial)")
     ap.add_argument(
         "--from-json",
@@ -773,8 +812,8 @@ def main() -> int:
         started = time.perf_counter()
         cache = TemplateCache(args.cache)
         built = ensure_banks(cache, args.workers)
-        singles = single_jobs(args.quick) if args.only != "baselines" else []
-        turbines = turbine_jobs(args.quick) if args.only != "single" else []
+        singles = single_jobs(args.quick, args.seed) if args.only != "baselines" else []
+        turbines = turbine_jobs(args.quick, args.seed) if args.only != "single" else []
         rows, done = [], []
         with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(args.cache,)) as pool:
             futures = [pool.submit(run_turbine, j) for j in turbines] + [pool.submit(run_single, j) for j in singles]

@@ -99,6 +99,14 @@ MODEL_ERROR_LINE = 0.15
 #: mesh-26; with 0.7 the nominal gearbox's every-planet looseness at 40 % fell below P 0.8: left at 0.6.)
 BAND_ERROR = {"mesh_26": 0.6, "mesh_57": 0.1, "support_mode": 0.25}
 BAND_ERROR_DEFAULT = 0.10
+#: Correlations of the band errors on an unknown gearbox: one whose mesh damping or path differs moves the mesh
+#: bands together, in opposite senses. Measured on 40 healthy records of a draw of the perturbed world that the
+#: validation does not use (``python -m benchmarks.validate_field --only single --seed 7``; ±0.15 at n = 40).
+BAND_ERROR_CORRELATION = {
+    ("mesh_26", "mesh_57"): -0.71,
+    ("mesh_26", "support_mode"): 0.24,
+    ("mesh_57", "support_mode"): -0.20,
+}
 BAND_CHANGE_ERROR = 0.03
 #: Spread of the planet-pass line ratios A(m N f_c)/A(N f_c), m = 2, 3, about their template (log): they
 #: carry the path tightness η (Eq. 39), which shapes every line. Measured as for BAND_ERROR: 0.20 (m = 2) and
@@ -132,6 +140,9 @@ class Observation:
     # the templates' own error on the bands (log), per band: BAND_ERROR, or for a change since a baseline
     # BAND_CHANGE_ERROR
     band_model_error: Any = 0.10
+    # whether the band errors are correlated as BAND_ERROR_CORRELATION says (an unknown gearbox's: yes; a change
+    # since the turbine's own baseline: no)
+    band_errors_correlated: bool = False
 
 
 def _amplitudes(lines: Sequence[dict], orders: Sequence[int]) -> np.ndarray:
@@ -165,6 +176,7 @@ def observe(analysis: Any, planets: int) -> Observation:
         band_names=names,
         orders=orders,
         band_model_error=np.array([BAND_ERROR.get(n, BAND_ERROR_DEFAULT) for n in names]),
+        band_errors_correlated=True,
     )
 
 
@@ -312,9 +324,26 @@ def grid_log_likelihood(obs: Observation, grid: FamilyGrid, common: float = MODE
     shape = np.log(np.maximum(grid.path[..., 1:], 1e-300) / np.maximum(grid.path[..., :1], 1e-300))
     lines = lines + (-0.5 * (observed_shape - shape) ** 2 / spread2 - 0.5 * np.log(2 * np.pi * spread2)).sum(axis=2)
     if obs.bands.size:
-        spread2 = obs.band_model_error**2 + obs.band_sigma**2
-        lines = lines + (-0.5 * (obs.bands - grid.bands) ** 2 / spread2 - 0.5 * np.log(2 * np.pi * spread2)).sum(axis=2)
+        cov = band_covariance(obs)
+        inv = np.linalg.inv(cov)
+        r = obs.bands - grid.bands
+        _, logdet = np.linalg.slogdet(2 * np.pi * cov)
+        lines = lines - 0.5 * np.einsum("gej,jk,gek->ge", r, inv, r) - 0.5 * logdet
     return lines
+
+
+def band_covariance(obs: Observation) -> np.ndarray:
+    """The covariance of the observed log band ratios about their template values: the templates' own error
+    (``band_model_error``, with :data:`BAND_ERROR_CORRELATION` when ``band_errors_correlated``) plus the
+    record's read scatter (log²)."""
+    sd = np.broadcast_to(np.asarray(obs.band_model_error, dtype=float), obs.bands.shape)
+    cov = np.diag(sd**2 + obs.band_sigma**2)
+    if obs.band_errors_correlated:
+        for (a, b), rho in BAND_ERROR_CORRELATION.items():
+            if a in obs.band_names and b in obs.band_names:
+                i, j = obs.band_names.index(a), obs.band_names.index(b)
+                cov[i, j] = cov[j, i] = rho * sd[i] * sd[j]
+    return cov
 
 
 def broad_log_likelihood(obs: Observation) -> float:
@@ -582,8 +611,9 @@ def _goodness(obs: Observation, per_power: list, family: str, best: dict[str, An
         MODEL_ERROR_COMMON**2 + MODEL_ERROR_LINE**2 + (floor / np.maximum(np.maximum(obs.fault, expected), floor)) ** 2
     )
     line_resid = (np.log(np.maximum(obs.fault, floor)) - np.log(np.maximum(expected, floor))) / spread
+    # the bands' residuals whitened by their covariance (correlated errors count once)
     band_resid = (
-        (obs.bands - grid.bands[g, e]) / np.sqrt(obs.band_model_error**2 + obs.band_sigma**2)
+        np.linalg.solve(np.linalg.cholesky(band_covariance(obs)), obs.bands - grid.bands[g, e])
         if obs.bands.size
         else np.zeros(0)
     )

@@ -54,6 +54,7 @@ def records():
         "kg125": (Gearbox(errors=SPREAD_125), {}, None),
         "kg110": (Gearbox(errors=HEAVY_110), {}, None),
         "1p5": (Gearbox(), {}, {"p1": 0.05}),
+        "loose30": (Gearbox(), {2: 30.0}, None),
         "loose35": (Gearbox(), {2: 35.0}, None),
         "loose65": (Gearbox(), {2: 65.0}, None),
         "loose85": (Gearbox(), {3: 85.0}, None),
@@ -120,12 +121,12 @@ def test_load_sharing_asymmetry_is_not_called_loose(records, bank_12rpm, name, k
 
 
 def test_a_planet_that_may_be_loose_to_watch_level_is_watch(records, bank_12rpm):
-    """35 % on planet 2 at 20 dB. One record cannot tell a loose planet from unequal load sharing (their line
-    patterns are alike; they differ in size: docs/severity-notes.md § The state), so neither cause wins clearly
-    and the median degree sits at 0 %, below the watch threshold. But the degree reaches that threshold with a
-    probability of about one half: the state is watch, and the evidence says why, where the median alone said
-    normal."""
-    sev = _severity(_with_noise(records["loose35"], 20.0, 1), bank_12rpm)
+    """30 % on planet 2 at 20 dB. One record cannot tell a loose planet from unequal load sharing (their line
+    patterns are alike; they differ in size: docs/severity-notes.md § The state), so load sharing is the more
+    probable cause and the median degree sits at 0 %, below the watch threshold. But the degree reaches that
+    threshold with a probability of 0.4 (0.3 raises watch): the state is watch, and the evidence says why,
+    where the median alone said normal."""
+    sev = _severity(_with_noise(records["loose30"], 20.0, 1), bank_12rpm)
     assert sev.degree_percent < Thresholds().watch
     assert sev.exceedance["watch"] >= WATCH_PROBABILITY
     assert sev.state == "watch" and sev.raised_by_risk

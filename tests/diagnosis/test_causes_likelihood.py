@@ -1,0 +1,49 @@
+"""The band part of a template point's likelihood: a multivariate normal in the log band ratios whose covariance
+holds the templates' correlated errors on an unknown gearbox and the record's own read scatter."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from model import Gearbox, simulate
+from model.diagnosis import causes
+from model.diagnosis.analysis import analyze
+
+
+@pytest.fixture(scope="module")
+def observation():
+    x = simulate(Gearbox(), faults={1: 40.0}, duration_s=30.0).sensor_acceleration
+    return causes.observe(analyze(x, 5120.0, Gearbox(), speed_rpm=12.0), 3)
+
+
+def test_the_band_covariance_holds_the_measured_correlation_on_an_unknown_gearbox(observation):
+    obs = observation
+    assert {"mesh_26", "mesh_57"} <= set(obs.band_names)
+    cov = causes.band_covariance(obs)
+    i, j = obs.band_names.index("mesh_26"), obs.band_names.index("mesh_57")
+    rho = causes.BAND_ERROR_CORRELATION[("mesh_26", "mesh_57")]
+    assert cov[i, j] == cov[j, i] == pytest.approx(rho * causes.BAND_ERROR["mesh_26"] * causes.BAND_ERROR["mesh_57"])
+    assert np.allclose(np.diag(cov), obs.band_model_error**2 + obs.band_sigma**2)
+    np.linalg.cholesky(cov)  # a covariance: positive definite
+    # a change since a baseline carries no such correlation
+    change = replace(obs, band_model_error=0.03, band_errors_correlated=False)
+    assert np.count_nonzero(causes.band_covariance(change) - np.diag(np.diag(causes.band_covariance(change)))) == 0
+
+
+def test_the_band_likelihood_is_the_multivariate_normal_density(observation, bank_12rpm):
+    """The grid's band term against scipy's multivariate normal, point by point: the line and shape terms are the
+    same with the bands on or off, so the difference is the band term alone."""
+    obs = observation
+    grid = causes.families(causes.templates_of(bank_12rpm, obs))["looseness_1"]
+    no_bands = replace(obs, bands=np.zeros(0), band_sigma=np.zeros(0), band_names=(), band_model_error=np.zeros(0))
+    grid_no_bands = replace(grid, bands=grid.bands[..., :0])
+    band_term = causes.grid_log_likelihood(obs, grid) - causes.grid_log_likelihood(no_bands, grid_no_bands)
+    cov = causes.band_covariance(obs)
+    rng = np.random.default_rng(3)
+    for g, e in zip(rng.integers(0, grid.bands.shape[0], 20), rng.integers(0, grid.bands.shape[1], 20), strict=True):
+        expected = stats.multivariate_normal(mean=grid.bands[g, e], cov=cov).logpdf(obs.bands)
+        assert band_term[g, e] == pytest.approx(expected, abs=1e-9)
