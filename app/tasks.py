@@ -96,11 +96,16 @@ def _cache() -> Any:
 
 
 def warm_up() -> float:
-    """Import the model and load the compiled kernel (numba's on-disk cache) before the first request [s]."""
+    """Import the model and load the compiled kernels (numba's on-disk cache: the simulator's right-hand side and
+    the causes' likelihood) before the first request [s]."""
     started = time.perf_counter()
+    import numpy as np
+
+    from model.diagnosis.causes import rice_log_likelihood
     from model.physics.simulation import simulate
 
     simulate("paper-2mw", speed_rpm=12.0, fs_hz=2048.0, duration_s=0.05, settle_s=0.0)
+    rice_log_likelihood(np.ones(1), np.ones((1, 1)), np.ones(1), 0.2, 0.15)
     return time.perf_counter() - started
 
 

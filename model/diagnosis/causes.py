@@ -269,16 +269,23 @@ def rice_log_likelihood(
     Each line read is Rice-distributed around c ν_k with scale
     s_k² = s_n,k² + (ε c ν_k)²: the record's noise (``noise_scale``) and a
     per-line model error ε. The common scale error c = exp(σ_c z), z ~ N(0, 1),
-    is integrated out by Gauss–Hermite quadrature.
+    is integrated out by Gauss–Hermite quadrature (compiled: :mod:`model.diagnosis.rice`).
     """
+    from . import rice
+
     z, w = _gauss_hermite(nodes)
-    a = observed[None, None, :]
-    nu = np.exp(common * z)[None, :, None] * expected[:, None, :]
-    s2 = noise_scale[None, None, :] ** 2 + (per_line * nu) ** 2
-    x = a * nu / s2
-    log_p = (np.log(a) - np.log(s2) - (a**2 + nu**2) / (2 * s2) + np.log(special.i0e(x)) + x).sum(axis=2)
-    peak = log_p.max(axis=1, keepdims=True)
-    return (peak + np.log(np.exp(log_p - peak) @ w[:, None]))[:, 0]
+    out = np.empty(expected.shape[0])
+    rice.rice_rows(
+        np.ascontiguousarray(observed, dtype=float),
+        np.ascontiguousarray(expected, dtype=float),
+        np.ascontiguousarray(noise_scale, dtype=float) ** 2,
+        np.exp(common * z),
+        np.log(w),
+        float(per_line) ** 2,
+        rice.PIECES,
+        out,
+    )
+    return out
 
 
 @functools.cache
