@@ -8,8 +8,8 @@ x of width 0.25 up to x = 8, and of u = 8/x of width 0.125 beyond, where log Iâ‚
 smooth in u), within 1e-14 of it over the whole range (tests/diagnosis/test_rice.py), evaluated a block of
 rows at a time so that the polynomial pieces vectorise.
 
-Imported by :func:`model.diagnosis.causes.rice_log_likelihood` on first use, so that importing the
-diagnosis does not import numba.
+Imported by :func:`model.diagnosis.causes.rice_log_likelihood` on first use (its pieces are made then,
+a few milliseconds).
 """
 
 from __future__ import annotations
