@@ -32,7 +32,7 @@ from ..signal.order_tracking import (
     carrier_revolutions_from_tacho,
     order_track,
 )
-from ..signal.spectra import amplitude_spectrum, envelope_complex_spectrum
+from ..signal.spectra import amplitude_spectrum, complex_spectrum, envelope
 from ..signal.speed import estimate_carrier_speed
 
 __all__ = ["ANALYSIS_VERSION", "Analysis", "AnalysisError", "analyze", "envelope_band"]
@@ -275,6 +275,7 @@ def analyze(
     speed_range_rpm: tuple[float, float] | None = None,
     carrier_angle_rev: np.ndarray | None = None,
     min_revolutions: float = MIN_CARRIER_REVOLUTIONS,
+    iso_zones: bool = True,
 ) -> Analysis:
     """Analyse one ring-gear acceleration record [m/s²] sampled at ``fs`` [Hz].
 
@@ -297,6 +298,9 @@ def analyze(
     min_revolutions : float
         Fewest carrier turns accepted (a record: :data:`MIN_CARRIER_REVOLUTIONS`; a noise-free template
         reads its lines from fewer).
+    iso_zones : bool
+        Whether to evaluate the ISO 10816-21 zones (``features["iso_10816_21"]``); the templates,
+        which never read them, leave them out (their periodogram is a third of a template's analysis).
     """
     x = np.asarray(samples, dtype=float)
     if x.ndim != 1 or x.size < 16:
@@ -312,27 +316,25 @@ def analyze(
     x, angle = _whole_turns(speed.samples, fs, f_c, speed.speed_rpm, speed.carrier_angle_rev, min_revolutions)
     band, band_rule = _choose_band(x, fs, f_m, band_hz)
     spectrum = amplitude_spectrum(x, fs)
-    fe, env_complex = envelope_complex_spectrum(x, fs, band)
-    envelope = (fe, np.abs(env_complex))
+    # the band's envelope once: its spectrum (model.signal.spectra.envelope_complex_spectrum) and the angle profile
+    env = envelope(x, fs, band)
+    fe, env_complex = complex_spectrum(env - env.mean(), fs)
+    envelope_spectrum = (fe, np.abs(env_complex))
     features: dict[str, Any] = time_features(x)  # then bands, lines, phasors, ISO zones, ...
     features.update({"envelope_band_hz": [band[0], band[1]], "envelope_band_rule": band_rule})
-    features.update(_line_features(spectrum, envelope, f_c, f_m, n_planets))
+    features.update(_line_features(spectrum, envelope_spectrum, f_c, f_m, n_planets))
     features["carrier_phasors"] = carrier_phasors(fe, env_complex, f_c)
     # the Rayleigh scale of the noise under each fault line k f_c, k ∤ N (what a line read of noise alone scatters by)
-    features["fault_noise"] = [noise_floor(fe, envelope[1], k * f_c, f_c) for k in fault_orders(n_planets)]
+    features["fault_noise"] = [noise_floor(fe, envelope_spectrum[1], k * f_c, f_c) for k in fault_orders(n_planets)]
     features["path_bands"] = path_band_ratios(spectrum, f_c, f_m, n_planets)
-    features.update(
-        {
-            "iso_10816_21": iso_10816_21(x, fs, x.size / fs),
-            "order_tracked": speed.tracked,
-            "analysed_duration_s": x.size / fs,
-        }
-    )
+    if iso_zones:
+        features["iso_10816_21"] = iso_10816_21(x, fs, x.size / fs)
+    features.update({"order_tracked": speed.tracked, "analysed_duration_s": x.size / fs})
     if angle is not None:
         angle = np.asarray(angle, dtype=float)
         if angle.shape != x.shape:
             raise AnalysisError("carrier_angle_rev", "needs one carrier angle per sample")
-        features["angle_profile"] = angle_profile(x, fs, band, angle, n_planets).tolist()
+        features["angle_profile"] = angle_profile(x, fs, band, angle, n_planets, env=env).tolist()
     operating_point = {
         "speed_rpm": speed.speed_rpm,
         "speed_source": speed.source,
@@ -342,4 +344,4 @@ def analyze(
         "mesh_hz": f_m,
         "planet_pass_hz": kin.planet_pass_hz,
     }
-    return Analysis(operating_point=operating_point, features=features, spectrum=spectrum, envelope=envelope)
+    return Analysis(operating_point=operating_point, features=features, spectrum=spectrum, envelope=envelope_spectrum)

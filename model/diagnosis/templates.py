@@ -407,8 +407,8 @@ def template_features(args: tuple) -> dict[str, Any]:
             speed_rpm=speed_rpm,
             carrier_angle_rev=angle_rev,
             min_revolutions=TEMPLATE_TURNS,
+            iso_zones=False,
         ).features
-        features.pop("iso_10816_21", None)
         by_eta[f"{eta:g}"] = features
     n = box.gears.planets
     ring = result.static.mesh_forces[n:]

@@ -79,7 +79,12 @@ ANGLE_PROFILE_BINS = 72
 
 
 def angle_profile(
-    x: np.ndarray, fs: float, band_hz: tuple[float, float], carrier_angle_rev: np.ndarray, planets: int
+    x: np.ndarray,
+    fs: float,
+    band_hz: tuple[float, float],
+    carrier_angle_rev: np.ndarray,
+    planets: int,
+    env: np.ndarray | None = None,
 ) -> np.ndarray:
     """The envelope of the mesh band folded over carrier revolutions, less its N-fold symmetric part.
 
@@ -88,8 +93,11 @@ def angle_profile(
     averaged in :data:`ANGLE_PROFILE_BINS` angle bins (time-synchronous
     averaging), divided by its mean (gain-free), and the average over the N
     rotations by 1/N turn is subtracted: what is left is one abnormal planet.
+    ``env`` is the envelope of ``x`` in ``band_hz`` when the caller has it already
+    (:func:`model.signal.spectra.envelope`, the same numbers); else it is computed here.
     """
-    env = envelope(x, fs, band_hz)
+    if env is None:
+        env = envelope(x, fs, band_hz)
     bins = np.floor(np.mod(carrier_angle_rev, 1.0) * ANGLE_PROFILE_BINS).astype(int) % ANGLE_PROFILE_BINS
     counts = np.bincount(bins, minlength=ANGLE_PROFILE_BINS)
     if np.any(counts == 0):

@@ -73,3 +73,23 @@ def test_analyze_with_the_kurtogram_band():
     assert a.features["envelope_band_rule"] == "kurtogram"
     assert 0.5 * 17.2 <= lo < hi <= 0.45 * FS
     assert lo > 40 * 17.2  # above the comb: the impulses, not the mesh harmonics, are impulsive
+
+
+def test_template_analysis_shares_the_envelope_and_skips_the_iso_zones():
+    """A template's analysis (carrier angle known, ``iso_zones=False``) gives the same features, bit for bit,
+    as the full analysis less its ISO 10816-21 zones; its angle profile is that of the band's own envelope."""
+    from model.signal.order_tracking import angle_profile
+    from model.signal.spectra import envelope
+
+    x = planetary_comb(Gearbox(), 12.0, duration_s=15.0, fault_planet_gain=1.4, noise=0.01, seed=3)
+    angle = 0.05 + 0.2 * np.arange(x.size) / FS
+    full = analyze(x, FS, Gearbox(), speed_rpm=12.0, carrier_angle_rev=angle, min_revolutions=3)
+    lean = analyze(x, FS, Gearbox(), speed_rpm=12.0, carrier_angle_rev=angle, min_revolutions=3, iso_zones=False)
+    assert "iso_10816_21" in full.features and "iso_10816_21" not in lean.features
+    assert {k: v for k, v in full.features.items() if k != "iso_10816_21"} == lean.features
+    band = tuple(full.features["envelope_band_hz"])
+    alone = angle_profile(x, FS, band, angle, 3)
+    assert np.array_equal(alone, angle_profile(x, FS, band, angle, 3, env=envelope(x, FS, band)))
+    assert np.array_equal(np.asarray(full.features["angle_profile"]), alone)
+    # a different envelope gives a different profile: the argument is used, not ignored
+    assert not np.allclose(alone, angle_profile(x, FS, band, angle, 3, env=envelope(x, FS, (20.0, 600.0))))
