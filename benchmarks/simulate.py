@@ -25,7 +25,15 @@ same load. Each child imports the tree under test through ``PYTHONPATH``.
    ``keep=("sensor",)`` and ``keep=("ring_acceleration", "mesh_forces")``.
 7. Optionally (``--ivp``) scipy's LSODA and Radau on the same compiled
    right-hand side at matched accuracy (minutes).
-8. Optionally (``--integrators``, this checkout only) why one RK4 step per
+9. The whole cold template bank the service builds for one operating point
+   (``build_bank`` at the rated power, 12 rpm, 5120 Hz, ``template_duration``:
+   24 members of 15 s + 1 s settling, every member analysed at 5 path
+   tightnesses), static solutions cold: with 2 worker processes (wall), and in
+   one process split into simulation and the rest (analysis, paths); A/B
+   alternating, best of ``--repeat``. Template error: the largest relative
+   difference of any feature of the bank between the trees (``--bank-only``
+   runs only this section).
+10. Optionally (``--integrators``, this checkout only) why one RK4 step per
    sample cannot keep the accuracy: the error against 24 substeps for 2-6
    substeps, where in frequency the error of 3 substeps lies, the stiffest
    eigenvalues of the linearised system and whether RK4 and a 4th-order
@@ -34,7 +42,7 @@ same load. Each child imports the tree under test through ``PYTHONPATH``.
 
 Usage::
 
-    python benchmarks/simulate.py [--ab COMMIT] [--repeat N] [--json out.json] [--ivp] [--integrators]
+    python benchmarks/simulate.py [--ab COMMIT] [--repeat N] [--json out.json] [--ivp] [--integrators] [--bank-only]
 
 Progress goes to stderr; the tables to stdout.
 """
@@ -270,6 +278,79 @@ def time_bank(tree: Tree) -> dict:
         return tree.run(BANK_CHILD % {"members": BANK_MEMBERS, "duration": BANK_DURATION_S, "fs": FS_HZ}, cache)
 
 
+# ---------------------------------------------------------------- 9. the whole cold bank
+BANK_BUILD_CHILD = """
+import json, tempfile, time
+from model.diagnosis import templates as T
+from model.diagnosis.chain import template_duration
+from model.physics.simulation import simulate
+simulate(faults={2: 30.0}, duration_s=0.1, settle_s=0.0, speed_rpm=13.0)   # kernels loaded, as in a warm worker
+speed, workers = %(speed)r, %(workers)r
+spent = [0.0]
+if workers == 1:
+    inner = T.simulate
+    def timed(*args, **kwargs):
+        w = time.perf_counter()
+        out = inner(*args, **kwargs)
+        spent[0] += time.perf_counter() - w
+        return out
+    T.simulate = timed
+with tempfile.TemporaryDirectory() as tmp:
+    w = time.perf_counter()
+    bank = T.build_bank("paper-2mw", speed, None, fs_hz=%(fs)r, duration_s=template_duration(speed),
+                        cache=T.TemplateCache(tmp), workers=workers)
+    wall = time.perf_counter() - w
+if %(out)r:
+    json.dump({m["name"]: m["by_eta"] for m in bank.members}, open(%(out)r, "w"))
+print(json.dumps({"wall_s": wall, "workers": workers, "members": len(bank.members), "duration_s": bank.duration_s,
+                  "simulate_s": spent[0] if workers == 1 else None}))
+"""
+BANK_SPEED_RPM = 12.0
+
+
+def time_bank_build(tree: Tree, workers: int, out: str = "") -> dict:
+    with tempfile.TemporaryDirectory(prefix="bench-static-") as cache:
+        code = BANK_BUILD_CHILD % {"speed": BANK_SPEED_RPM, "workers": workers, "fs": FS_HZ, "out": out}
+        return tree.run(code, cache)
+
+
+def _leaves(value, path=""):
+    """(path, number) of every numeric leaf of a JSON tree."""
+    if isinstance(value, dict):
+        for k, v in value.items():
+            yield from _leaves(v, f"{path}/{k}")
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            yield from _leaves(v, f"{path}[{i}]")
+    elif isinstance(value, (int, float)) and not isinstance(value, bool):
+        yield path, float(value)
+
+
+def bank_difference(a_file: str, b_file: str) -> dict:
+    """The largest relative difference |a − b| / max(|a|, |b|) of any feature of two banks, and where."""
+    a = dict(_leaves(json.loads(Path(a_file).read_text())))
+    b = dict(_leaves(json.loads(Path(b_file).read_text())))
+    worst, where = 0.0, ""
+    for key in a.keys() & b.keys():
+        scale = max(abs(a[key]), abs(b[key]))
+        rel = abs(a[key] - b[key]) / scale if scale > 0 else 0.0
+        if rel > worst:
+            worst, where = rel, key
+    return {"max_rel": worst, "where": where, "leaves": len(a.keys() & b.keys()), "missing": len(a.keys() ^ b.keys())}
+
+
+def bank_section(trees: list, repeat: int, folder: Path) -> dict:
+    out: dict = {t.label: {"pool": [], "serial": []} for t in trees}
+    for k in range(repeat):
+        for t in trees:
+            log(f"round {k + 1}/{repeat}, {t.label}: cold bank, 2 workers and one process ...")
+            out[t.label]["pool"].append(time_bank_build(t, 2, str(folder / f"bank-{t.label}.json") if k == 0 else ""))
+            out[t.label]["serial"].append(time_bank_build(t, 1))
+    if len(trees) == 2:
+        out["between_trees"] = bank_difference(str(folder / "bank-old.json"), str(folder / "bank-new.json"))
+    return out
+
+
 # ---------------------------------------------------------------- 6. a worker's memory
 MEMORY_CHILD = """
 import json, resource, inspect
@@ -430,8 +511,14 @@ def print_report(report: dict, sections_only: bool = False) -> None:
     if sections_only:
         _print_optional(report)
         return
-    m = report["machine"]
+    print_header(report)
     trees = report["trees"]
+    labels = [t["label"] for t in trees]
+    _print_sections(report, labels)
+
+
+def print_header(report: dict) -> None:
+    m = report["machine"]
     print(
         f"\nSimulator benchmark — {m['date_utc']} — {m['cpu_model']}, {m['cores_available']} cores available — "
         f"Python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, numba {m['numba']}"
@@ -440,9 +527,11 @@ def print_report(report: dict, sections_only: bool = False) -> None:
         f"load average at start {', '.join(f'{v:.2f}' for v in m['load_average_at_start'])}; at end "
         f"{', '.join(f'{v:.2f}' for v in m['load_average_at_end'])}"
     )
-    for t in trees:
+    for t in report["trees"]:
         print(f"  {t['label']}: {t['describe']}")
-    labels = [t["label"] for t in trees]
+
+
+def _print_sections(report: dict, labels: list) -> None:
     rep = report["settings"]["repeat"]
     print(
         f"\n1-2. simulate, {DURATION_S:g} s at {FS_HZ:g} Hz + 1 s settling, static solve cold; best of {rep} "
@@ -500,6 +589,33 @@ def print_report(report: dict, sections_only: bool = False) -> None:
     print()
 
 
+def print_bank(report: dict) -> None:
+    b = report.get("bank_build")
+    if not b:
+        return
+    print(
+        f"\n9. Cold template bank, {BANK_SPEED_RPM:g} rpm, rated power, {FS_HZ:g} Hz, static solutions cold; "
+        f"best of {report['settings']['repeat']} (A/B alternating)"
+    )
+    for t in report["trees"]:
+        row = b[t["label"]]
+        pool = min(r["wall_s"] for r in row["pool"])
+        serial = min(row["serial"], key=lambda r: r["wall_s"])
+        first = row["pool"][0]
+        print(
+            f"  {t['label']:<9} {first['members']} members of {first['duration_s']:g} s: 2 workers {pool:6.2f} s "
+            f"(runs {', '.join(format(r['wall_s'], '.2f') for r in row['pool'])}); one process "
+            f"{serial['wall_s']:6.2f} s, of which simulate {serial['simulate_s']:.2f} s, analysis and paths "
+            f"{serial['wall_s'] - serial['simulate_s']:.2f} s"
+        )
+    if "between_trees" in b:
+        d = b["between_trees"]
+        print(
+            f"  template error: largest relative difference of a feature between the trees {d['max_rel']:.2e} "
+            f"({d['where']}; {d['leaves']} features compared, {d['missing']} in one bank only)"
+        )
+
+
 def _print_optional(report: dict) -> None:
     if report.get("integrators"):
         g = report["integrators"]
@@ -554,6 +670,7 @@ def main(argv=None) -> int:
     parser.add_argument("--ivp", action="store_true", help="also time scipy's LSODA and Radau (minutes)")
     parser.add_argument("--integrators", action="store_true", help="also the step-count study (this checkout)")
     parser.add_argument("--only-integrators", action="store_true", help="only the step-count study")
+    parser.add_argument("--bank-only", action="store_true", help="only the cold bank (section 9)")
     args = parser.parse_args(argv)
 
     report: dict = {
@@ -588,6 +705,16 @@ def main(argv=None) -> int:
                     "simulate(faults={1: 40.0}, duration_s=0.05, settle_s=0.0)\nprint('{}')",
                     cache,
                 )
+        if args.bank_only:
+            with tempfile.TemporaryDirectory(prefix="bench-banks-") as folder:
+                report["bank_build"] = bank_section(trees, args.repeat, Path(folder))
+            report["machine"]["load_average_at_end"] = list(os.getloadavg())
+            report["benchmark_wall_s"] = time.perf_counter() - started
+            print_header(report)
+            print_bank(report)
+            if args.json:
+                Path(args.json).write_text(json.dumps(report, indent=2, default=str) + "\n")
+            return 0
         report["simulate"] = {t.label: [] for t in trees}
         report["cli"] = {t.label: {"cold": [], "warm": []} for t in trees}
         profiles: dict = {t.label: [] for t in trees}
@@ -624,6 +751,8 @@ def main(argv=None) -> int:
         for t in trees:
             log(f"{t.label}: bank simulations ...")
             report["bank"][t.label] = time_bank(t)
+        with tempfile.TemporaryDirectory(prefix="bench-banks-") as folder:
+            report["bank_build"] = bank_section(trees, args.repeat, Path(folder))
         report["memory"] = {}
         for t in trees:
             report["memory"][t.label] = []
@@ -658,6 +787,7 @@ def main(argv=None) -> int:
     report["machine"]["load_average_at_end"] = list(os.getloadavg())
     report["benchmark_wall_s"] = time.perf_counter() - started
     print_report(report)
+    print_bank(report)
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2, default=str) + "\n")
         log(f"wrote {args.json}")
