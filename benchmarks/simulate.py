@@ -280,7 +280,7 @@ def time_bank(tree: Tree) -> dict:
 
 # ---------------------------------------------------------------- 9. the whole cold bank
 BANK_BUILD_CHILD = """
-import json, tempfile, time
+import json, resource, tempfile, time
 from model.diagnosis import templates as T
 from model.diagnosis.chain import template_duration
 from model.physics.simulation import simulate
@@ -295,15 +295,18 @@ if workers == 1:
         spent[0] += time.perf_counter() - w
         return out
     T.simulate = timed
+def cpu():
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 with tempfile.TemporaryDirectory() as tmp:
-    w = time.perf_counter()
+    w, c = time.perf_counter(), cpu()
     bank = T.build_bank("paper-2mw", speed, None, fs_hz=%(fs)r, duration_s=template_duration(speed),
                         cache=T.TemplateCache(tmp), workers=workers)
-    wall = time.perf_counter() - w
+    wall, cpu_s = time.perf_counter() - w, cpu() - c
 if %(out)r:
     json.dump({m["name"]: m["by_eta"] for m in bank.members}, open(%(out)r, "w"))
-print(json.dumps({"wall_s": wall, "workers": workers, "members": len(bank.members), "duration_s": bank.duration_s,
-                  "simulate_s": spent[0] if workers == 1 else None}))
+print(json.dumps({"wall_s": wall, "cpu_s": cpu_s, "workers": workers, "members": len(bank.members),
+                  "duration_s": bank.duration_s, "simulate_s": spent[0] if workers == 1 else None}))
 """
 BANK_SPEED_RPM = 12.0
 
@@ -599,14 +602,15 @@ def print_bank(report: dict) -> None:
     )
     for t in report["trees"]:
         row = b[t["label"]]
-        pool = min(r["wall_s"] for r in row["pool"])
+        pool = min(row["pool"], key=lambda r: r["wall_s"])
         serial = min(row["serial"], key=lambda r: r["wall_s"])
         first = row["pool"][0]
         print(
-            f"  {t['label']:<9} {first['members']} members of {first['duration_s']:g} s: 2 workers {pool:6.2f} s "
-            f"(runs {', '.join(format(r['wall_s'], '.2f') for r in row['pool'])}); one process "
-            f"{serial['wall_s']:6.2f} s, of which simulate {serial['simulate_s']:.2f} s, analysis and paths "
-            f"{serial['wall_s'] - serial['simulate_s']:.2f} s"
+            f"  {t['label']:<9} {first['members']} members of {first['duration_s']:g} s: 2 workers "
+            f"{pool['wall_s']:6.2f} s wall, {min(r['cpu_s'] for r in row['pool']):.2f} s CPU (runs "
+            f"{', '.join(format(r['wall_s'], '.2f') for r in row['pool'])}); one process "
+            f"{serial['wall_s']:6.2f} s (CPU {serial['cpu_s']:.2f} s), of which simulate {serial['simulate_s']:.2f} s, "
+            f"analysis and paths {serial['wall_s'] - serial['simulate_s']:.2f} s"
         )
     if "between_trees" in b:
         d = b["between_trees"]
