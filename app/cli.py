@@ -130,6 +130,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             fs_hz=args.fs_hz,
             duration_s=args.duration_s,
             progress=progress,
+            processes=args.processes if args.processes is not None else os.cpu_count() or 1,
         )
     write_signal(out, result.time_s, result.sensor_acceleration, result.fs_hz)
     if args.summary:
@@ -550,6 +551,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--gearbox", default="paper-2mw", help="preset name or FILE.json (default paper-2mw)")
     sim.add_argument("--out", required=True, help="output file: .npy, .csv or .wav")
     sim.add_argument("--summary", action="store_true", help="print a JSON summary to stdout")
+    sim.add_argument(
+        "--processes",
+        type=int,
+        default=None,
+        help="time-parallel segments of the record, each in its own process (default: the usable cores; "
+        "1: serial, the record bit for bit as the library's default; docs/model.md §10.5)",
+    )
     sim.set_defaults(func=_cmd_simulate)
     ana = sub.add_parser(
         "analyze",

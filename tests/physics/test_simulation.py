@@ -82,3 +82,64 @@ def test_psd_is_scipys_welch_and_keeps_parseval(two_loose):
     noise = np.random.default_rng(0).normal(scale=3.0, size=51200)
     f, p = power_spectral_density(noise, 5120.0, segment_s=0.5)
     assert np.sum(p) * (f[1] - f[0]) == pytest.approx(9.0, rel=0.05)
+
+
+def test_segments_balance_the_work_at_multiples_of_the_stride():
+    from model.physics.simulation import _Segment, _segments
+
+    settle, run_in, stride = 5120, 10240, 256
+    two = _segments(settle, 153600, run_in, stride, 2)
+    assert [(s.first, s.last, s.run_in) for s in two] == [(0, 79360, settle), (79360, 153600, run_in)]
+    work = [s.run_in + s.last - s.first for s in two]
+    assert abs(work[0] - work[1]) <= stride  # equal work, to the stride the boundary is rounded to
+    four = _segments(settle, 153600, run_in, stride, 4)
+    assert len(four) == 4 and four[-1].last == 153600
+    assert all(a.last == b.first and b.first % stride == 0 for a, b in zip(four, four[1:], strict=False))
+    # a record too short for a later segment to record as much as its run-in is not split
+    assert _segments(settle, 10240, run_in, stride, 2) == [_Segment(0, 10240, settle)]
+    assert _segments(settle, 153600, run_in, stride, 1) == [_Segment(0, 153600, settle)]
+
+
+@pytest.fixture(scope="module")
+def split_record():
+    """An 8 s, 40 % loose record serially and as two time-parallel segments."""
+    kwargs = {"faults": {1: 40.0}, "duration_s": 8.0, "state_stride": 64}
+    return simulate("paper-2mw", **kwargs), simulate("paper-2mw", processes=2, **kwargs), kwargs
+
+
+def test_time_parallel_segments_match_the_serial_record(split_record):
+    from model.physics.simulation import SEGMENT_RUN_IN_S, _segments
+
+    serial, split, _ = split_record
+    if not hasattr(__import__("os"), "fork"):
+        pytest.skip("no fork here")
+    first, second = _segments(5120, serial.time_s.size, int(SEGMENT_RUN_IN_S * 5120), 64, 2)
+    k = second.first
+    # the first segment is the serial run itself; the second started from the static state 2 s before its rows
+    assert np.array_equal(split.sensor_acceleration[:k], serial.sensor_acceleration[:k])
+    assert not np.array_equal(split.sensor_acceleration[k:], serial.sensor_acceleration[k:])
+    rel = np.linalg.norm(split.sensor_acceleration - serial.sensor_acceleration)
+    assert rel / np.linalg.norm(serial.sensor_acceleration) < 1e-5  # the run-in's residual (docs/model.md §10.5)
+    for name in ("mesh_forces", "chain_forces", "ring_acceleration", "bore_normal_force"):
+        a, b = getattr(split, name), getattr(serial, name)
+        assert a.shape == b.shape and np.allclose(a, b, rtol=1e-4, atol=1e-6 * np.abs(b).max())
+    assert split.states.shape == serial.states.shape and np.array_equal(
+        split.states[: k // 64], serial.states[: k // 64]
+    )
+
+
+def test_a_segment_whose_child_cannot_start_is_integrated_here(split_record, monkeypatch):
+    import os
+
+    _, split, kwargs = split_record
+    if not hasattr(os, "fork"):
+        pytest.skip("no fork here")
+
+    def no_fork():
+        raise OSError("no processes left")
+
+    monkeypatch.setattr(os, "fork", no_fork)
+    alone = simulate("paper-2mw", processes=2, **kwargs)
+    # the same segments, integrated one after the other in this process: the same numbers
+    assert np.array_equal(alone.sensor_acceleration, split.sensor_acceleration)
+    assert np.array_equal(alone.states, split.states)
