@@ -178,7 +178,7 @@ def time_simulate(tree: Tree) -> list[dict]:
 
 # ---------------------------------------------------------------- 2. accuracy
 ACCURACY_CHILD = """
-import json, numpy as np
+import inspect, json, numpy as np
 from model.physics.simulation import DEFAULT_MAX_STEP_S, simulate
 out = {}
 for label, faults in %(cases)r:
@@ -188,6 +188,10 @@ for label, faults in %(cases)r:
     np.save(%(prefix)r + label.replace(" ", "_").replace("%%", "pct") + ".npy", base)
     out[label] = {"rel_l2_vs_half_step": float(np.linalg.norm(base - half) / np.linalg.norm(half)),
                   "rms": float(np.sqrt(np.mean(base ** 2)))}
+    if "processes" in inspect.signature(simulate).parameters:   # the command's time-parallel record
+        par = simulate(faults=faults, duration_s=%(duration)r, fs_hz=%(fs)r, processes=2).sensor_acceleration
+        out[label]["parallel_rel_l2_vs_half_step"] = float(np.linalg.norm(par - half) / np.linalg.norm(half))
+        out[label]["parallel_rel_l2_vs_serial"] = float(np.linalg.norm(par - base) / np.linalg.norm(base))
 print(json.dumps(out))
 """
 
@@ -553,6 +557,14 @@ def _print_sections(report: dict, labels: list) -> None:
     if "between_trees" in report:
         for label, v in report["between_trees"].items():
             print(f"  {label}: rel. L2 between the trees' 30 s records {v:.2e}")
+    for tl in labels:
+        for label, acc in report["accuracy"][tl].items():
+            if "parallel_rel_l2_vs_half_step" in acc:
+                print(
+                    f"  {tl} {label}: the command's time-parallel record (2 segments): error against the half step "
+                    f"{acc['parallel_rel_l2_vs_half_step']:.3e}, rel. L2 from the serial record "
+                    f"{acc['parallel_rel_l2_vs_serial']:.2e}"
+                )
     print(
         f"\n3. planetscope simulate --degree-percent 40 --duration-s {DURATION_S:g} --out x.npy "
         f"(best of {rep}; peak RSS the largest)"
