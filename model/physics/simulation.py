@@ -507,6 +507,12 @@ def simulate(
                 report(done + i - segment.first)
 
     first, *others = plan
+    if others:
+        # load the compiled integrator (numba's cache) before the fork, so that the children inherit it instead of
+        # each loading it again: zero samples, no state changed
+        probe = np.concatenate([static.q, np.zeros(system.n_dof)])
+        scratch = (np.empty((0, 2)), np.empty((0, n_diag)), np.empty((0, 2 * system.n_dof)))
+        K.integrate_rk4(probe, 0.0, fs, substeps, 0, *args, *scratch, 1)
     children = [_fork(record, segment) for segment in others]
     total = first.run_in + first.last - first.first
     try:
