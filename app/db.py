@@ -32,6 +32,7 @@ from sqlalchemy import (
     UniqueConstraint,
     create_engine,
     event,
+    text,
 )
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
@@ -117,6 +118,20 @@ class JobRow(Base):
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
     started_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
     finished_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    #: the node (service or worker process) whose attempt runs the job, and when it last said it still does:
+    #: a running job whose heartbeat is older than PLANETSCOPE_LEASE_S is queued again by any node
+    node_id: Mapped[str | None] = mapped_column(String(64))
+    heartbeat_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    __table_args__ = (
+        # one queued or running build per bank key, whatever the number of nodes asking at once
+        Index(
+            "uq_jobs_active_template",
+            "dedup_key",
+            unique=True,
+            sqlite_where=text("kind = 'template' AND status IN ('queued', 'running')"),
+            postgresql_where=text("kind = 'template' AND status IN ('queued', 'running')"),
+        ),
+    )
 
 
 class SimulationRow(Base):
@@ -214,11 +229,31 @@ class WriteSessions:
                 yield session
 
 
+#: the PostgreSQL advisory lock key that serialises migrations (any 64-bit number of our own: "plnt" "mgrt")
+MIGRATION_LOCK = 0x706C6E74_6D677274
+
+
 def migrate(url: str) -> None:
-    """Create or upgrade the schema to the newest Alembic revision."""
+    """Create or upgrade the schema to the newest Alembic revision.
+
+    On PostgreSQL the upgrade runs in one transaction under a transaction-level advisory lock, so that nodes
+    starting at once on an empty database migrate one after the other (the later ones find the schema at head
+    and do nothing) instead of racing to create the same tables. SQLite serialises writers by itself.
+    """
     from alembic import command
 
-    command.upgrade(alembic_config(url), "head")
+    config = alembic_config(url)
+    if url.startswith("sqlite"):
+        command.upgrade(config, "head")
+        return
+    engine = make_engine(url)
+    try:
+        with engine.begin() as connection:
+            connection.exec_driver_sql(f"SELECT pg_advisory_xact_lock({MIGRATION_LOCK})")
+            config.attributes["connection"] = connection
+            command.upgrade(config, "head")
+    finally:
+        engine.dispose()
 
 
 def alembic_config(url: str) -> Any:

@@ -63,6 +63,31 @@ class Settings(BaseSettings):
     max_list_limit: int = Field(500, ge=1, description="largest page of a list answer")
     clock_skew_s: float = Field(300.0, ge=0, description="how far in the future a measured_at may lie [s]")
     log_level: str = Field("INFO", description="logging level of the JSON logs")
+    # ------------------------------------------------------------ several nodes (README, "Several nodes")
+    node_id: str | None = Field(
+        None,
+        max_length=64,
+        description="this node's name in the job rows (default: host name, process id and a random suffix); "
+        "a stable one lets a restarted node take its own running jobs back at once",
+    )
+    lease_s: float = Field(
+        30.0,
+        ge=3,
+        le=3600,
+        description="a running job whose node has not renewed its heartbeat for this long is queued again by "
+        "any node [s]; heartbeats are sent every lease_s / 6",
+    )
+    job_poll_s: float = Field(
+        0.5, gt=0, le=10, description="how often a waiting request re-reads its job's row, for jobs run elsewhere [s]"
+    )
+    blob_url: str | None = Field(
+        None,
+        description="where records, simulations and template banks are kept: file:///folder (default: the data "
+        "dir) or s3://bucket/prefix (credentials and endpoint from the usual AWS_* variables)",
+    )
+    s3_endpoint_url: str | None = Field(
+        None, description="the S3-compatible store's URL (default: AWS_ENDPOINT_URL, else AWS itself)"
+    )
 
     @field_validator("log_level")
     @classmethod

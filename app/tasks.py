@@ -36,6 +36,7 @@ def init_worker(database_url: str, data_dir: str) -> None:
     _STATE.clear()
     _STATE["database_url"] = database_url
     _STATE["data_dir"] = Path(data_dir)
+    exit_with_parent()
     # a worker is single-threaded: BLAS threads would only fight the other workers for the cores
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     # below the server process: with every core simulating, the event loop (health checks, reads) still runs
@@ -50,6 +51,49 @@ def init_worker(database_url: str, data_dir: str) -> None:
     import model.diagnosis.chain  # noqa: F401
 
     warm_up()
+
+
+#: Linux prctl option: the signal this process gets when the thread that started it exits (<linux/prctl.h>)
+_PR_SET_PDEATHSIG = 1
+
+
+def exit_with_parent(poll_s: float = 1.0, use_prctl: bool = True) -> str:
+    """Make this worker end when the process that started it dies, even by SIGKILL or the OOM killer (a worker
+    holds about 250 MB; orphans would hold it for ever). How: ``"prctl"`` or ``"watchdog"``.
+
+    On Linux, ``prctl(PR_SET_PDEATHSIG, SIGKILL)``: the kernel kills the worker when its parent goes, even in
+    the middle of compiled code that never returns to the interpreter. Elsewhere (or if prctl fails), a daemon
+    thread (``use_prctl=False`` forces it) checks every ``poll_s`` [s] whether the parent is still the one it
+    started with, and exits the process when it is not. The parent may already be gone by the time this runs:
+    checked after arming.
+    """
+    import multiprocessing
+    import signal
+    import threading
+
+    parent = multiprocessing.parent_process()
+    parent_pid = parent.pid if parent is not None and parent.pid else os.getppid()
+    how = "watchdog"
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL(None, use_errno=True)
+        if use_prctl and libc.prctl(_PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) == 0:
+            how = "prctl"
+    except (OSError, AttributeError):
+        pass
+    if os.getppid() != parent_pid:  # the parent died before the death signal was armed
+        os._exit(1)
+    if how == "watchdog":
+
+        def watch() -> None:
+            while True:
+                time.sleep(poll_s)
+                if os.getppid() != parent_pid:
+                    os._exit(1)
+
+        threading.Thread(target=watch, name="parent-watchdog", daemon=True).start()
+    return how
 
 
 #: how much lower than the server the worker processes run (os.nice)

@@ -14,7 +14,10 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
+import socket
 import time
+import uuid
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
@@ -39,14 +42,24 @@ class JobRunner:
         self.metrics = metrics
         self.pool = WorkerPool(settings)
         self.workers = self.pool.workers
-        self.max_inflight = 8 * self.workers
-        #: claimed jobs in flight per kind: a backlog of builds or simulations can never take every claim, so a
-        #: warm diagnosis queued behind 30 builds is still claimed at once (each build holds its task until done)
+        #: this node's name in the rows its attempts hold (PLANETSCOPE_NODE_ID, else host, pid and a random tag)
+        self.node = settings.node_id or f"{socket.gethostname()[:40]}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
+        #: claim only what this node's workers can run: several nodes share one queue, and a job claimed here
+        #: but waiting for a worker is one another node's idle worker cannot take. Diagnoses up to one per
+        #: worker; simulations and builds together up to the workers not reserved for diagnoses, so a warm
+        #: diagnosis queued behind 30 builds is still claimed at once (each build holds its claim until done)
+        self.background_slots = max(1, self.workers - settings.reserved_diagnosis_workers)
+        self.max_inflight = self.workers + self.background_slots
         self.max_inflight_by_kind = {
-            JobKind.DIAGNOSIS: 6 * self.workers,
-            JobKind.TEMPLATE: self.workers,
-            JobKind.SIMULATION: self.workers,
+            JobKind.DIAGNOSIS: self.workers,
+            JobKind.TEMPLATE: self.background_slots,
+            JobKind.SIMULATION: self.background_slots,
         }
+        #: heartbeats: every lease / 6, at most every 2 s (so that a cancel from another node stops the work here
+        #: within about 2 s)
+        self.heartbeat_s = min(settings.lease_s / 6.0, 2.0)
+        self._claims: dict[str, Claim] = {}
+        self._heartbeat: asyncio.Task | None = None
         self._wakeup = asyncio.Event()
         self._finished: dict[str, asyncio.Event] = {}
         self._tasks: dict[str, asyncio.Task] = {}
@@ -61,23 +74,56 @@ class JobRunner:
 
     # ------------------------------------------------------------ life
     async def start(self) -> None:
-        requeued = await asyncio.to_thread(self.store.requeue_running)
+        """Take back the jobs this node left running, start the workers, the dispatcher and the heartbeats.
+
+        On SQLite (one node by construction) every running job was this node's: all are queued again. On a
+        shared database only this node's own (a stable PLANETSCOPE_NODE_ID) and those whose lease ran out are:
+        a restarting node never takes the live jobs of another."""
+        if self.settings.sqlalchemy_url.startswith("sqlite"):
+            requeued = await asyncio.to_thread(self.store.requeue_running)
+        else:
+            requeued = await asyncio.to_thread(self.store.requeue_running, self.node) if self.settings.node_id else 0
+            requeued += await asyncio.to_thread(self.store.reclaim_expired, self.settings.lease_s)
         if requeued:
             log.info("requeued jobs interrupted by the last shutdown", extra={"jobs": requeued})
         self.pool.start()
         self._loop = asyncio.get_running_loop()
         self._dispatcher = asyncio.create_task(self._dispatch_loop(), name="job-dispatcher")
+        self._heartbeat = asyncio.create_task(self._heartbeat_loop(), name="job-heartbeat")
 
     async def stop(self) -> None:
-        """Stop dispatching, put running jobs back in the queue, stop the workers."""
+        """Stop dispatching, put this node's running jobs back in the queue, stop the workers."""
         self._stopping = True
         self._wakeup.set()
-        running = [t for t in (self._dispatcher, *self._tasks.values()) if t is not None]
+        running = [t for t in (self._dispatcher, self._heartbeat, *self._tasks.values()) if t is not None]
         for task in running:
             task.cancel()
         await asyncio.gather(*running, return_exceptions=True)
-        await asyncio.to_thread(self.store.requeue_running)
+        await asyncio.to_thread(self.store.requeue_running, self.node)
         await self.pool.stop()
+
+    async def _heartbeat_loop(self) -> None:
+        """Renew the leases of this node's claims; stop the work of claims it lost (cancelled elsewhere, or run
+        by another attempt after this node stalled); queue again the jobs of nodes whose lease ran out."""
+        while not self._stopping:
+            await asyncio.sleep(self.heartbeat_s)
+            try:
+                claims = list(self._claims.values())
+                lost = await asyncio.to_thread(self.store.heartbeat, self.node, claims) if claims else []
+                for job_id in lost:
+                    task = self._tasks.get(job_id)
+                    if task is not None and self._claims.get(job_id) in claims:
+                        log.warning("job no longer held by this node; its work stops", extra={"job_id": job_id})
+                        task.cancel()
+                if lost:
+                    self._notify(lost)
+                if await asyncio.to_thread(self.store.reclaim_expired, self.settings.lease_s):
+                    log.warning("requeued running jobs whose node stopped renewing its lease")
+                    self.wake()
+            except asyncio.CancelledError:
+                raise
+            except Exception:  # noqa: BLE001 - the heartbeat must survive a database hiccup
+                log.exception("job heartbeat failed; retrying")
 
     # ------------------------------------------------------------ waiting
     def wake(self) -> None:
@@ -88,11 +134,19 @@ class JobRunner:
         event = self._finished.setdefault(job_id, asyncio.Event())
         if await asyncio.to_thread(self.store.status, job_id) in TERMINAL:
             return True
-        try:
-            await asyncio.wait_for(event.wait(), timeout)
-            return True
-        except TimeoutError:
-            return await asyncio.to_thread(self.store.status, job_id) in TERMINAL
+        # woken at once by a job this process ends; a job ended by another node is seen by re-reading its row
+        # every PLANETSCOPE_JOB_POLL_S
+        deadline = time.monotonic() + timeout
+        while True:
+            remaining = deadline - time.monotonic()
+            try:
+                await asyncio.wait_for(event.wait(), max(0.0, min(self.settings.job_poll_s, remaining)))
+                return True
+            except TimeoutError:
+                if await asyncio.to_thread(self.store.status, job_id) in TERMINAL:
+                    return True
+                if remaining <= self.settings.job_poll_s:
+                    return False
 
     def _notify(self, job_ids: list[str]) -> None:
         """Wake whoever waits on ``job_ids``; callable from the event loop or from a worker thread."""
@@ -125,14 +179,26 @@ class JobRunner:
                 for kind in self._kinds.values():
                     running[kind] = running.get(kind, 0) + 1
                 room = {kind: cap - running.get(kind, 0) for kind, cap in self.max_inflight_by_kind.items()}
-                claimed, failed = await asyncio.to_thread(self.store.claim, free, room) if free > 0 else ([], [])
+                background = self.background_slots - sum(
+                    1 for kind in self._kinds.values() if kind != JobKind.DIAGNOSIS
+                )
+                claimed, failed = (
+                    await asyncio.to_thread(self.store.claim, free, room, self.node, background)
+                    if free > 0
+                    else ([], [])
+                )
                 self._notify(failed)
                 for claim in claimed:
                     task = asyncio.create_task(self._run(claim), name=f"job-{claim.id}")
                     self._tasks[claim.id] = task
                     self._kinds[claim.id] = claim.kind
+                    self._claims[claim.id] = claim
                     task.add_done_callback(
-                        lambda _t, jid=claim.id: (self._tasks.pop(jid, None), self._kinds.pop(jid, None))
+                        lambda _t, jid=claim.id: (
+                            self._tasks.pop(jid, None),
+                            self._kinds.pop(jid, None),
+                            self._claims.pop(jid, None),
+                        )
                     )
                 self.metrics.queue_depth_hint(self.pool.waiting)
             except asyncio.CancelledError:
@@ -153,7 +219,7 @@ class JobRunner:
         try:
             handler = handlers.get(claim.kind)
             if handler is None:
-                await self._fail(claim.id, {"title": "unknown job kind", "detail": claim.kind})
+                await self._fail(claim, {"title": "unknown job kind", "detail": claim.kind})
             else:
                 await handler(claim)
         except asyncio.CancelledError:
@@ -161,7 +227,7 @@ class JobRunner:
         except BrokenProcessPool:
             if claim.attempts >= MAX_ATTEMPTS:
                 await self._fail(
-                    claim.id,
+                    claim,
                     {
                         "title": "worker process died",
                         "detail": f"the {claim.kind} job stopped a worker process "
@@ -171,27 +237,28 @@ class JobRunner:
             else:
                 await asyncio.to_thread(self.store.requeue, claim)
         except TaskTimeout as exc:
-            await self._fail(claim.id, {"title": "took too long", "detail": f"{exc}; the worker was stopped"})
+            await self._fail(claim, {"title": "took too long", "detail": f"{exc}; the worker was stopped"})
         except InputError as exc:
             # the model refused the job's parameters: the client's to fix, named
-            await self._fail(claim.id, {"title": "invalid parameters", "field": exc.field, "detail": exc.message})
+            await self._fail(claim, {"title": "invalid parameters", "field": exc.field, "detail": exc.message})
         except Exception as exc:  # noqa: BLE001 - a job failure is recorded, never fatal
             log.exception("job failed", extra={"job_id": claim.id, "kind": claim.kind})
             await self._fail(
-                claim.id, {"title": "internal error", "detail": f"{type(exc).__name__} in the {claim.kind} job"}
+                claim, {"title": "internal error", "detail": f"{type(exc).__name__} in the {claim.kind} job"}
             )
         finally:
             self.wake()
 
-    async def _fail(self, job_id: str, error: dict[str, Any]) -> None:
-        self._notify(await asyncio.to_thread(self.store.fail, job_id, error))
+    async def _fail(self, claim: Claim, error: dict[str, Any]) -> None:
+        """Fail the job while ``claim``'s attempt still holds it (fenced: a stale attempt fails nothing)."""
+        self._notify(await asyncio.to_thread(self.store.fail, claim.id, error, claim.attempts))
 
     # ------------------------------------------------------------ diagnosis
     async def _run_diagnosis(self, claim: Claim) -> None:
         diagnosis_id = claim.params["diagnosis_id"]
         found = await asyncio.to_thread(self.store.diagnosis_input, diagnosis_id)
         if found is None:
-            await self._fail(claim.id, {"title": "diagnosis missing", "detail": diagnosis_id})
+            await self._fail(claim, {"title": "diagnosis missing", "detail": diagnosis_id})
             return
         sha, meta, context = found
         outcome = await self.pool.submit(JobKind.DIAGNOSIS, tasks.run_diagnosis, sha, meta, context)

@@ -16,7 +16,7 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import and_, func, or_, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -68,23 +68,85 @@ class JobStore:
             )
 
     # ------------------------------------------------------------ claiming
-    def requeue_running(self) -> int:
-        """Queue again every job left running (the process that ran them is gone); how many."""
+    def requeue_running(self, node: str | None = None) -> int:
+        """Queue again jobs left running; how many.
+
+        ``node`` None: every running job (one node on SQLite: the process that ran them is gone). With a node:
+        only the jobs that node's attempts hold, and not the diagnoses that wait on a build (they are woken by
+        the build's end, whichever node runs it), so that a node stopping or restarting never takes back the
+        jobs other nodes are running.
+        """
+        query = update(JobRow).where(JobRow.status == JobStatus.RUNNING)
+        if node is not None:
+            query = query.where(JobRow.node_id == node, JobRow.depends_on.is_(None))
         with self.sessions() as session:
             count = session.execute(
-                update(JobRow)
-                .where(JobRow.status == JobStatus.RUNNING)
-                .values(status=JobStatus.QUEUED, depends_on=None, started_at=None)
+                query.values(status=JobStatus.QUEUED, depends_on=None, started_at=None, node_id=None, heartbeat_at=None)
             ).rowcount
             session.commit()
         return count or 0
 
-    def claim(self, limit: int, room: dict[str, int] | None = None) -> tuple[list[Claim], list[str]]:
+    def heartbeat(self, node: str, claims: list[Claim]) -> list[str]:
+        """Renew the lease of each claim this node's attempts still hold; the ids of those no longer held (run by
+        another attempt after this node's lease ran out, cancelled, or finished): their work should stop."""
+        lost = []
+        now = utcnow()
+        with self.sessions() as session:
+            for claim in claims:
+                held = session.execute(
+                    update(JobRow)
+                    .where(
+                        JobRow.id == claim.id,
+                        JobRow.status == JobStatus.RUNNING,
+                        JobRow.attempts == claim.attempts,
+                        JobRow.node_id == node,
+                    )
+                    .values(heartbeat_at=now)
+                    .execution_options(synchronize_session=False)
+                ).rowcount
+                if not held:
+                    lost.append(claim.id)
+            session.commit()
+        return lost
+
+    def reclaim_expired(self, lease_s: float) -> int:
+        """Queue again the running jobs whose node's heartbeat is older than ``lease_s`` [s] (a dead, hung or
+        partitioned node); how many. A diagnosis that waits on a build holds no worker and is left waiting."""
+        cutoff = utcnow() - dt.timedelta(seconds=lease_s)
+        with self.sessions() as session:
+            count = session.execute(
+                update(JobRow)
+                .where(
+                    JobRow.status == JobStatus.RUNNING,
+                    JobRow.depends_on.is_(None),
+                    or_(
+                        JobRow.heartbeat_at < cutoff,
+                        and_(
+                            JobRow.heartbeat_at.is_(None), or_(JobRow.started_at.is_(None), JobRow.started_at < cutoff)
+                        ),
+                    ),
+                )
+                .values(status=JobStatus.QUEUED, started_at=None, node_id=None, heartbeat_at=None)
+                .execution_options(synchronize_session=False)
+            ).rowcount
+            session.commit()
+        return count or 0
+
+    def claim(
+        self,
+        limit: int,
+        room: dict[str, int] | None = None,
+        node: str | None = None,
+        background: int | None = None,
+    ) -> tuple[list[Claim], list[str]]:
         """Mark up to ``limit`` queued jobs running (diagnoses first, oldest first), at most ``room[kind]`` of
-        each kind: the claims, and the ids of jobs that failed instead because they were interrupted too often.
+        each kind and at most ``background`` simulations and builds together: the claims, and the ids of jobs
+        that failed instead because they were interrupted too often. The claims are this ``node``'s, their
+        heartbeat starts now.
 
         Each kind is read by its own query, so a backlog of one kind (30 queued builds) never hides the
-        queued jobs of another from the claim."""
+        queued jobs of another from the claim. On PostgreSQL the candidate rows are locked with SKIP LOCKED, so
+        nodes claiming at once take different jobs instead of queueing on each other's rows."""
         claimed: list[Claim] = []
         failed: list[str] = []
         room = room if room is not None else {kind: limit for kind in JobKind}
@@ -98,9 +160,17 @@ class JobStore:
                         .where(JobRow.status == JobStatus.QUEUED, JobRow.kind == kind)
                         .order_by(JobRow.created_at)
                         .limit(take)
+                        .with_for_update(skip_locked=True)
                     ).all()
-            rows = sorted(rows, key=lambda r: (PRIORITY.get(r.kind, 9), r.created_at))[:limit]
+            rows = sorted(rows, key=lambda r: (PRIORITY.get(r.kind, 9), r.created_at))
+            chosen, others = [], 0
             for row in rows:
+                if row.kind != JobKind.DIAGNOSIS:
+                    if background is not None and others >= background:
+                        continue
+                    others += 1
+                chosen.append(row)
+            for row in chosen[:limit]:
                 if row.attempts >= MAX_INTERRUPTIONS:
                     # a job that was running each time the service died, again and again: stop trying
                     error = {
@@ -112,10 +182,11 @@ class JobStore:
                     failed.append(row.id)
                     continue
                 attempt = row.attempts + 1
+                now = utcnow()
                 done = session.execute(
                     update(JobRow)
                     .where(JobRow.id == row.id, JobRow.status == JobStatus.QUEUED, JobRow.attempts == row.attempts)
-                    .values(status=JobStatus.RUNNING, started_at=utcnow(), attempts=attempt)
+                    .values(status=JobStatus.RUNNING, started_at=now, attempts=attempt, node_id=node, heartbeat_at=now)
                     .execution_options(synchronize_session=False)
                 ).rowcount
                 if done:
@@ -148,7 +219,7 @@ class JobStore:
             session.execute(
                 update(JobRow)
                 .where(JobRow.id == claim.id, JobRow.status == JobStatus.RUNNING, JobRow.attempts == claim.attempts)
-                .values(status=JobStatus.QUEUED, depends_on=None)
+                .values(status=JobStatus.QUEUED, depends_on=None, node_id=None, heartbeat_at=None)
             )
             session.commit()
 
@@ -271,11 +342,14 @@ class JobStore:
             session.commit()
         return [claim.id]
 
-    def fail(self, job_id: str, error: dict[str, Any]) -> list[str]:
-        """Fail an active job, its subject and the diagnoses waiting on it."""
+    def fail(self, job_id: str, error: dict[str, Any], attempts: int | None = None) -> list[str]:
+        """Fail an active job, its subject and the diagnoses waiting on it; with ``attempts``, only while that
+        attempt still runs it (an attempt whose lease ran out must not fail its successor's run)."""
         with self.sessions() as session:
-            job = session.get(JobRow, job_id)
+            job = session.scalars(select(JobRow).where(JobRow.id == job_id).with_for_update()).one_or_none()
             if job is None or job.status not in ACTIVE:
+                return []
+            if attempts is not None and (job.status != JobStatus.RUNNING or job.attempts != attempts):
                 return []
             job.status, job.error, job.finished_at = JobStatus.FAILED, error, utcnow()
             fail_subject(session, job, error)
@@ -326,8 +400,21 @@ def new_template_job(
         result_url=f"/v1/templates/{key}",
         attempts=0,
     )
-    session.add(job)
-    session.flush()
+    if session.get_bind().dialect.name == "sqlite":
+        # one writer at a time (WriteSessions, SQLite's own lock): the caller's check-then-insert cannot race
+        session.add(job)
+        session.flush()
+        return job
+    try:
+        # the partial unique index uq_jobs_active_template refuses a second active build of one bank: another
+        # node inserted it between our check and this insert, so its job is the one to wait on
+        with session.begin_nested():
+            session.add(job)
+    except IntegrityError:
+        existing = active_template_job(session, key)
+        if existing is None:
+            raise
+        return existing
     return job
 
 
