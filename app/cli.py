@@ -213,10 +213,12 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def template_cache() -> Any:
-    """The template cache of ``PLANETSCOPE_DATA_DIR`` (default ``./data``), the service's own."""
-    from model.diagnosis.templates import TemplateCache
+    """The service's own template cache: ``PLANETSCOPE_DATA_DIR/templates`` (default ``./data``), or the blob
+    store of ``PLANETSCOPE_BLOB_URL``."""
+    from app.blobs import blob_store
+    from app.blobs import template_cache as cache_over
 
-    return TemplateCache(settings().templates_dir)
+    return cache_over(blob_store(settings()))
 
 
 class _ProgressBar:

@@ -139,8 +139,9 @@ def job_document(job: JobRow, waiting_on: JobRow | None) -> dict[str, Any]:
     }
 
 
-def simulation_document(row: SimulationRow, simulations_dir: Path) -> dict[str, Any]:
-    """A simulation; when done, with the outputs stored beside its signal."""
+def simulation_document(row: SimulationRow, blobs: Any) -> dict[str, Any]:
+    """A simulation; when done, with the outputs stored beside its signal (``simulations/<id>.json`` of the
+    blob store, :mod:`app.blobs`; a folder is taken as the simulations folder, as before)."""
     doc: dict[str, Any] = {
         "id": row.id,
         "status": row.status,
@@ -152,8 +153,11 @@ def simulation_document(row: SimulationRow, simulations_dir: Path) -> dict[str, 
     }
     if row.status == "done":
         try:
-            stored = json.loads((simulations_dir / f"{row.id}.json").read_text())
-        except (OSError, ValueError):
+            if isinstance(blobs, Path):
+                stored = json.loads((blobs / f"{row.id}.json").read_text())
+            else:
+                stored = json.loads(blobs.get(f"simulations/{row.id}.json"))
+        except (OSError, ValueError, KeyError):
             stored = {}
         for name in ("spectrum", "envelope", "support_stiffness", "features"):
             if name in stored:

@@ -19,6 +19,7 @@ from sqlalchemy import func, select
 
 from app import console, logs, openapi, problems
 from app.auth import Authenticator
+from app.blobs import blob_store, template_cache
 from app.db import DiagnosisRow, JobRow, WriteSessions, make_engine, make_sessionmaker, migrate
 from app.jobs import JobRunner, reindex_cache
 from app.metrics import Metrics
@@ -70,11 +71,11 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     swept = await asyncio.to_thread(sweep_temporary, settings.data_dir)
     if swept:
         log.info("removed temporary files left by an interrupted write", extra={"files": swept})
-    added = await asyncio.to_thread(reindex_cache, sessionmaker, settings.templates_dir)
+    added = await asyncio.to_thread(reindex_cache, sessionmaker, app.state.template_cache)
     if added:
         log.info("indexed template banks found in the cache", extra={"banks": added})
     app.state.metrics.add_database_gauges(lambda: _counts(sessionmaker))
-    runner = JobRunner(settings, writer, app.state.metrics)
+    runner = JobRunner(settings, writer, app.state.metrics, app.state.template_cache)
     app.state.runner = runner
     await runner.start()
     if app.state.auth.open:
@@ -111,7 +112,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.settings = settings
     app.state.metrics = Metrics()
     app.state.auth = Authenticator(settings.api_keys_file, settings.rate_limit_per_minute, settings.rate_burst)
-    app.state.records = RecordStore(settings.records_dir)
+    # records, simulation outputs and template banks: the data directory, or the object store of
+    # PLANETSCOPE_BLOB_URL (app/blobs.py)
+    app.state.blobs = blob_store(settings)
+    app.state.records = RecordStore(app.state.blobs, "records/")
+    app.state.template_cache = template_cache(app.state.blobs)
     app.state.refusals = {}  # dedup key -> (when, error): refusals told to concurrent repeats of a post
     app.state.creating = {}  # diagnosis id -> Event: set when its first post has decided its answer
     problems.install(app)

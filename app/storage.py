@@ -12,6 +12,7 @@ import hashlib
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 
 def fsync_dir(path: Path) -> None:
@@ -75,31 +76,42 @@ def writable(folder: Path) -> str | None:
 
 
 class RecordStore:
-    """Raw uploads by SHA-256."""
+    """Raw uploads by SHA-256: blobs ``<sha[:2]>/<sha>`` under ``prefix`` of a blob store (:mod:`app.blobs`).
 
-    def __init__(self, root: Path):
-        self.root = Path(root)
+    ``RecordStore(folder)`` keeps them in that folder; ``RecordStore(blobs, "records/")`` in the service's
+    blob store (the data directory's ``records/`` by default, or an S3 bucket)."""
 
-    def path(self, sha256: str) -> Path:
+    def __init__(self, root: Path | Any, prefix: str = ""):
+        from app.blobs import LocalBlobStore
+
+        self.blobs = LocalBlobStore(root) if isinstance(root, str | os.PathLike) else root
+        self.prefix = prefix
+
+    def key(self, sha256: str) -> str:
         if len(sha256) != 64 or any(c not in "0123456789abcdef" for c in sha256):
             raise ValueError("not a sha256 hex digest")
-        return self.root / sha256[:2] / sha256
+        return f"{self.prefix}{sha256[:2]}/{sha256}"
+
+    def path(self, sha256: str) -> Path | None:
+        """The record's file when the store is a local folder (None for an object store)."""
+        return self.blobs.local_path(self.key(sha256))
 
     def put(self, data: bytes) -> str:
         """Store ``data`` (once per content) and return its SHA-256."""
         sha = hashlib.sha256(data).hexdigest()
-        path = self.path(sha)
-        if path.exists() and path.stat().st_size == len(data):
+        key = self.key(sha)
+        if self.blobs.size(key) == len(data):
             return sha
-        atomic_write(path, data)
+        self.blobs.put(key, data)
         return sha
 
     def get(self, sha256: str) -> bytes:
-        return self.path(sha256).read_bytes()
+        """The record's bytes; :class:`app.blobs.BlobMissing` (a KeyError) when it is gone."""
+        return self.blobs.get(self.key(sha256))
 
     def exists(self, sha256: str) -> bool:
-        return self.path(sha256).exists()
+        return self.blobs.size(self.key(sha256)) is not None
 
     def usable(self) -> bool:
         """Whether the store can be written (for /readyz)."""
-        return writable(self.root) is None
+        return self.blobs.problem() is None

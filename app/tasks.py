@@ -31,11 +31,17 @@ class Cancelled(Exception):
     """The job was cancelled while it ran."""
 
 
-def init_worker(database_url: str, data_dir: str) -> None:
-    """Process initialiser: settings of this worker (the engine is opened on first use)."""
+def init_worker(
+    database_url: str, data_dir: str, blob_url: str | None = None, s3_endpoint_url: str | None = None
+) -> None:
+    """Process initialiser: settings of this worker (the engine is opened on first use); the blob store of
+    ``PLANETSCOPE_BLOB_URL`` (None: the data directory) holds records, simulation outputs and banks."""
+    from app.blobs import open_blob_store
+
     _STATE.clear()
     _STATE["database_url"] = database_url
     _STATE["data_dir"] = Path(data_dir)
+    _STATE["blobs"] = open_blob_store(blob_url, data_dir, s3_endpoint_url)
     exit_with_parent()
     # a worker is single-threaded: BLAS threads would only fight the other workers for the cores
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -131,11 +137,19 @@ def _sessionmaker() -> Any:
     return _STATE["sessionmaker"]
 
 
+def _blobs() -> Any:
+    if "blobs" not in _STATE:  # called outside a pool worker (tests, the CLI): the data directory
+        from app.blobs import LocalBlobStore
+
+        _STATE["blobs"] = LocalBlobStore(_STATE["data_dir"])
+    return _STATE["blobs"]
+
+
 def _cache() -> Any:
     if "cache" not in _STATE:
-        from model.diagnosis.templates import TemplateCache
+        from app.blobs import template_cache
 
-        _STATE["cache"] = TemplateCache(_STATE["data_dir"] / "templates")
+        _STATE["cache"] = template_cache(_blobs())
     return _STATE["cache"]
 
 
@@ -154,7 +168,7 @@ def load_record(sha256: str, meta: dict[str, Any]) -> Any:
     from app.storage import RecordStore
     from model.io.records import read_record
 
-    data = RecordStore(_STATE["data_dir"] / "records").get(sha256)
+    data = RecordStore(_blobs(), "records/").get(sha256)
     return read_record(
         data,
         format=meta.get("format"),
@@ -388,7 +402,6 @@ def run_simulation(simulation_id: str, job_id: str, params: dict[str, Any]) -> d
     Returns the summary, or ``{"cancelled": True}``.
     """
     from app.jsonutil import jsonable
-    from app.storage import atomic_write
     from model.diagnosis.analysis import analyze
     from model.physics.simulation import simulate
 
@@ -449,16 +462,17 @@ def run_simulation(simulation_id: str, job_id: str, params: dict[str, Any]) -> d
             "static_n_per_m": result.static.support_stiffness.tolist(),
             "mean_n_per_m": result.support_stiffness.tolist(),
         }
-    folder = _STATE["data_dir"] / "simulations"
-    folder.mkdir(parents=True, exist_ok=True)
-    buf = _npy_bytes(result.sensor_acceleration)
-    atomic_write(folder / f"{simulation_id}.npy", buf)
+    # blobs before the row (the runner marks the simulation done when this returns); the document last, so
+    # that a reader who finds it finds the signal files too
+    blobs = _blobs()
+    folder = "simulations"
+    blobs.put(f"{folder}/{simulation_id}.npy", _npy_bytes(result.sensor_acceleration))
     # the downloads are files, made here in the worker: the server only streams them
     fs = float(params["fs_hz"])
-    atomic_write(folder / f"{simulation_id}.csv", _csv_bytes(result.sensor_acceleration, fs))
+    blobs.put(f"{folder}/{simulation_id}.csv", _csv_bytes(result.sensor_acceleration, fs))
     if fs == int(fs):
-        atomic_write(folder / f"{simulation_id}.wav", _wav_bytes(result.sensor_acceleration, int(fs)))
-    atomic_write(folder / f"{simulation_id}.json", json.dumps(jsonable(doc), allow_nan=False).encode())
+        blobs.put(f"{folder}/{simulation_id}.wav", _wav_bytes(result.sensor_acceleration, int(fs)))
+    blobs.put(f"{folder}/{simulation_id}.json", json.dumps(jsonable(doc), allow_nan=False).encode())
     return jsonable(doc["summary"])
 
 

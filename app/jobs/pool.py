@@ -132,7 +132,12 @@ class WorkerPool:
             max_workers=self.workers,
             context=multiprocessing.get_context("spawn"),
             initializer=tasks.init_worker,
-            initargs=(self.settings.sqlalchemy_url, str(self.settings.data_dir)),
+            initargs=(
+                self.settings.sqlalchemy_url,
+                str(self.settings.data_dir),
+                self.settings.blob_url,
+                self.settings.s3_endpoint_url,
+            ),
         )
 
     def start(self) -> None:

@@ -36,8 +36,12 @@ log = logging.getLogger("planetscope.jobs")
 class JobRunner:
     """Claims queued jobs, runs them on the pool, records their outcome, wakes whoever waits on them."""
 
-    def __init__(self, settings: Settings, sessions: Sessions, metrics: Metrics):
+    def __init__(self, settings: Settings, sessions: Sessions, metrics: Metrics, cache: Any = None):
+        from app.blobs import blob_store, template_cache
+
         self.settings = settings
+        #: the template banks (the data directory's cache, or the blob store's): one instance, its parsed banks kept
+        self.cache = cache if cache is not None else template_cache(blob_store(settings))
         self.store = JobStore(sessions)
         self.metrics = metrics
         self.pool = WorkerPool(settings)
@@ -318,10 +322,10 @@ class JobRunner:
 
     # ------------------------------------------------------------ templates
     async def _run_template(self, claim: Claim) -> None:
-        from model.diagnosis.templates import BankSpec, TemplateCache
+        from model.diagnosis.templates import BankSpec
 
         spec = BankSpec.from_params(claim.params)
-        cache = TemplateCache(self.settings.templates_dir)
+        cache = self.cache
         bank = await asyncio.to_thread(cache.load, spec.key)
         if bank is None:
             started = time.perf_counter()

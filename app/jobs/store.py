@@ -499,18 +499,24 @@ def index_bank(sessions: Sessions, bank: Any) -> None:
             session.rollback()
 
 
-def reindex_cache(sessions: Sessions, templates_dir: Any) -> int:
-    """Index the bank files already in the cache folder (once, at start-up: e.g. banks built by the CLI)."""
+def reindex_cache(sessions: Sessions, cache: Any) -> int:
+    """Index the banks already in the cache (once, at start-up: e.g. banks built by the CLI). ``cache`` is a
+    template cache (:func:`app.blobs.template_cache`) or, as before, the folder of one."""
     from model.diagnosis.templates import TemplateCache
 
-    cache = TemplateCache(templates_dir)
+    if not hasattr(cache, "load"):
+        cache = TemplateCache(cache)
     with sessions() as session:
         known = set(session.scalars(select(TemplateSetRow.id)).all())
+    if hasattr(cache, "keys"):
+        keys = cache.keys()
+    else:
+        keys = [path.stem for path in sorted(cache.root.glob("*.json"))] if cache.root.is_dir() else []
     added = 0
-    for path in sorted(cache.root.glob("*.json")) if cache.root.is_dir() else []:
-        if path.stem in known:
+    for key in keys:
+        if key in known:
             continue
-        bank = cache.load(path.stem)
+        bank = cache.load(key)
         if bank is not None:
             index_bank(sessions, bank)
             added += 1

@@ -14,7 +14,7 @@ from urllib.parse import quote
 
 import numpy as np
 from fastapi import APIRouter, File, Form, Header, Query, Request, UploadFile
-from fastapi.responses import FileResponse, JSONResponse, Response
+from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
 from pydantic import ValidationError
 
 from app import repository as repo
@@ -574,21 +574,24 @@ async def get_record(request: Request, diagnosis_id: str, principal: ReadKey) ->
     row = await load_visible(request, principal, diagnosis_id)
     store = request.app.state.records
     try:
-        path = store.path(row.record_sha256)
+        key = store.key(row.record_sha256)
     except ValueError:
         raise Problem(404, f"diagnosis {diagnosis_id!r} has no stored record") from None
-    if not path.is_file():
+    size = await asyncio.to_thread(store.blobs.size, key)
+    if size is None:
         raise Problem(404, f"the stored record of diagnosis {diagnosis_id!r} is gone")
     meta: dict[str, Any] = row.request_metadata or {}
     info: dict[str, Any] = row.record_info or {}
     filename = safe_filename(meta.get("filename"), f"{row.id}.{info.get('format') or 'bin'}")
-    # FileResponse streams the file in chunks (and answers Range requests)
-    return FileResponse(
-        path,
-        media_type="application/octet-stream",
-        headers={
-            "Content-Disposition": content_disposition(filename),
-            "X-Content-Type-Options": "nosniff",
-            "Cache-Control": "private, no-store",
-        },
-    )
+    headers = {
+        "Content-Disposition": content_disposition(filename),
+        "X-Content-Type-Options": "nosniff",
+        "Cache-Control": "private, no-store",
+    }
+    path = store.blobs.local_path(key)
+    if path is not None:
+        # FileResponse streams the file in chunks (and answers Range requests)
+        return FileResponse(path, media_type="application/octet-stream", headers=headers)
+    # from an object store: the object streamed through in pieces
+    headers["Content-Length"] = str(size)
+    return StreamingResponse(store.blobs.stream(key), media_type="application/octet-stream", headers=headers)

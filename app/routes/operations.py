@@ -12,9 +12,9 @@ from fastapi.responses import JSONResponse, Response
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from sqlalchemy import text
 
+from app.blobs import LocalBlobStore
 from app.problems import PROBLEM_TYPES, Problem, problem_response
 from app.schemas import Health, ProblemDetail, ProblemType, Readiness
-from app.settings import Settings
 from app.storage import writable
 
 router = APIRouter(tags=["operations"])
@@ -78,9 +78,13 @@ def readiness(app: FastAPI) -> dict[str, str]:
         checks["database"] = "ok"
     except Exception as exc:  # noqa: BLE001 - reported, not raised
         checks["database"] = f"unusable: {type(exc).__name__}"
-    settings: Settings = app.state.settings
-    checks["template_cache"] = writable(settings.templates_dir) or "ok"
-    checks["record_store"] = writable(settings.records_dir) or "ok"
+    blobs = app.state.blobs
+    if isinstance(blobs, LocalBlobStore):
+        checks["template_cache"] = writable(blobs.root / "templates") or "ok"
+        checks["record_store"] = writable(blobs.root / "records") or "ok"
+    else:
+        # records and banks in an object store: reachable, and the bucket there
+        checks["template_cache"] = checks["record_store"] = blobs.problem() or "ok"
     runner = app.state.runner
     broken = runner.pool.broken
     saturated = runner.pool.saturated()

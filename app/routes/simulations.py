@@ -27,14 +27,13 @@ from app.routes.common import (
     resolve_gearbox_field,
 )
 from app.schemas import Accepted, Simulation, SimulationRequest
-from app.settings import Settings
 from model.errors import InputError
 
 router = APIRouter(prefix="/v1", tags=["simulations"])
 
 
-def _simulation(row: SimulationRow, settings: Settings) -> Simulation:
-    return Simulation.model_validate(simulation_document(row, settings.simulations_dir))
+def _simulation(row: SimulationRow, blobs: Any) -> Simulation:
+    return Simulation.model_validate(simulation_document(row, blobs))
 
 
 @router.post(
@@ -93,7 +92,7 @@ async def post_simulation(
         return JSONResponse(accepted.model_dump(exclude_none=True), 202, location)
     if row.status == "failed":
         raise_failed(row.error, serve_other=True)
-    simulation = await asyncio.to_thread(_simulation, row, settings)
+    simulation = await asyncio.to_thread(_simulation, row, request.app.state.blobs)
     return JSONResponse(simulation.model_dump(mode="json"), 201, location)
 
 
@@ -110,11 +109,11 @@ async def _visible(request: Request, simulation_id: str) -> SimulationRow:
 async def get_simulation(request: Request, simulation_id: str, settings: SettingsDep, principal: ReadKey) -> Response:
     row = await _visible(request, simulation_id)
     # read, validated and serialised in a thread: the event loop never holds a document
-    return await asyncio.to_thread(_simulation_response, row, settings)
+    return await asyncio.to_thread(_simulation_response, row, request.app.state.blobs)
 
 
-def _simulation_response(row: SimulationRow, settings: Settings) -> Response:
-    body = _simulation(row, settings).model_dump_json().encode()
+def _simulation_response(row: SimulationRow, blobs: Any) -> Response:
+    body = _simulation(row, blobs).model_dump_json().encode()
     return Response(body, media_type="application/json")
 
 
@@ -137,30 +136,41 @@ async def get_signal(
     row = await _visible(request, simulation_id)
     if row.status != "done":
         raise Problem(409, f"the simulation is {row.status}", slug="conflict")
-    return await asyncio.to_thread(_signal_response, row, settings, format)
+    return await asyncio.to_thread(_signal_response, row, request.app.state.blobs, format)
 
 
 #: samples per streamed piece of a csv or wav download (64 k rows: about 1.6 MB of csv)
 STREAM_SAMPLES = 65536
 
 
-def _signal_response(row: SimulationRow, settings: Settings, format: str) -> Response:
+def _signal_response(row: SimulationRow, blobs: Any, format: str) -> Response:
     """The signal as a download: a file the worker wrote with the signal (npy, csv, wav), streamed; for a
     simulation stored before the worker wrote them, converted piece by piece from the memory-mapped .npy.
-    Neither the event loop nor the server's memory holds a whole record."""
-    path = settings.simulations_dir / f"{row.id}.npy"
+    Neither the event loop nor the server's memory holds a whole record. From an object store, the
+    worker's object is streamed in pieces the same way."""
+    name = f"{row.id}.{format}"
+    headers = {"Content-Disposition": f'attachment; filename="{name}"'}
+    media = {"npy": "application/octet-stream", "wav": "audio/wav", "csv": "text/csv"}[format]
+    folder = blobs.local_path("simulations")
+    if folder is None:
+        size = blobs.size(f"simulations/{name}")
+        if size is None:
+            if format == "wav" and float(row.params["fs_hz"]) != int(float(row.params["fs_hz"])):
+                raise field_problem("format", "a .wav needs a whole-number sampling rate", prefix=("query",))
+            raise Problem(404, "the stored signal is gone")
+        headers["Content-Length"] = str(size)
+        return StreamingResponse(blobs.stream(f"simulations/{name}"), media_type=media, headers=headers)
+    path = folder / f"{row.id}.npy"
     try:
         samples = np.load(path, allow_pickle=False, mmap_mode="r")
     except (OSError, ValueError):
         raise Problem(404, "the stored signal is gone") from None
     fs = float(row.params["fs_hz"])
-    name = f"{row.id}.{format}"
-    headers = {"Content-Disposition": f'attachment; filename="{name}"'}
     if format == "npy":
         return FileResponse(path, media_type="application/octet-stream", headers=headers)
     if format == "wav" and fs != int(fs):
         raise field_problem("format", "a .wav needs a whole-number sampling rate", prefix=("query",))
-    made = settings.simulations_dir / name  # written by the worker with the signal
+    made = folder / name  # written by the worker with the signal
     if made.is_file():
         return FileResponse(made, media_type="audio/wav" if format == "wav" else "text/csv", headers=headers)
     # a simulation stored before the worker wrote its downloads: converted piece by piece

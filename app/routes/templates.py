@@ -45,7 +45,7 @@ async def post_templates(
     request: Request, body: TemplateRequest, settings: SettingsDep, runner: RunnerDep, principal: SimulateKey
 ) -> Any:
     from model.diagnosis.chain import template_duration
-    from model.diagnosis.templates import TEMPLATE_TURNS, BankSpec, TemplateCache
+    from model.diagnosis.templates import TEMPLATE_TURNS, BankSpec
 
     gearbox = resolve_gearbox_field(body.gearbox, ("body",))
     duration = body.duration_s if body.duration_s is not None else template_duration(body.speed_rpm)
@@ -88,7 +88,7 @@ async def post_templates(
             raise_failed(job.error)
         accepted = Accepted(job_id=job.id, template_set_id=spec.key, status_url=f"/v1/jobs/{job.id}")
         return JSONResponse(accepted.model_dump(exclude_none=True), 202, location)
-    document = await asyncio.to_thread(template_document, row, TemplateCache(settings.templates_dir))
+    document = await asyncio.to_thread(template_document, row, request.app.state.template_cache)
     return JSONResponse(TemplateSet.model_validate(document).model_dump(mode="json"), 201, location)
 
 
@@ -100,12 +100,10 @@ async def post_templates(
 async def get_template(
     request: Request, template_set_id: str, settings: SettingsDep, principal: ReadKey
 ) -> TemplateSet:
-    from model.diagnosis.templates import TemplateCache
-
     row = await in_db(request, repo.get_template_set, template_set_id)
     if row is None:
         raise Problem(404, f"no template set {template_set_id!r}")
-    document = await asyncio.to_thread(template_document, row, TemplateCache(settings.templates_dir))
+    document = await asyncio.to_thread(template_document, row, request.app.state.template_cache)
     return TemplateSet.model_validate(document)
 
 
