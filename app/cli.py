@@ -4,7 +4,7 @@ Subcommands: ``simulate`` (a reference record from the embedded joint model),
 ``analyze`` (spectra, envelope and the planetary line features of a record),
 ``diagnose`` (the looseness severity of a record against simulated templates),
 ``templates build`` (a template bank ahead of time), ``serve`` (the HTTP
-service), ``baseline set|show|clear`` (an asset's own healthy baseline, in the
+service), ``worker`` (jobs from the shared queue), ``baseline set|show|clear`` (an asset's own healthy baseline, in the
 service's database), ``keys create|list|revoke`` (the service's API keys, in
 ``PLANETSCOPE_API_KEYS_FILE``).
 """
@@ -418,6 +418,29 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_worker(args: argparse.Namespace) -> int:
+    """``planetscope worker``: run the jobs the procrastinate queue delivers, on this node's worker pool."""
+    import asyncio
+
+    from app import logs
+
+    config = settings()
+    if config.queue != "procrastinate":
+        print("error: `planetscope worker` needs PLANETSCOPE_QUEUE=procrastinate (and PostgreSQL)", file=sys.stderr)
+        return 2
+    if not config.sqlalchemy_url.startswith("postgresql"):
+        print(
+            "error: PLANETSCOPE_QUEUE=procrastinate needs PLANETSCOPE_DATABASE_URL=postgresql+psycopg://...",
+            file=sys.stderr,
+        )
+        return 2
+    logs.configure(config.log_level)
+    from app.jobs.worker import run_worker
+
+    asyncio.run(run_worker(config))
+    return 0
+
+
 def _database() -> tuple[Any, Any]:
     """The service's database (migrated), as the running service sees it: (sessionmaker, engine)."""
     from app.db import make_engine, make_sessionmaker, migrate
@@ -604,6 +627,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="on SIGTERM, how long in-flight requests may finish [s] (default 30)",
     )
     serve.set_defaults(func=_cmd_serve)
+    worker = sub.add_parser(
+        "worker",
+        help="run jobs from the shared queue (PLANETSCOPE_QUEUE=procrastinate)",
+        description="Run the diagnoses, simulations and template builds that the API nodes queue, on "
+        "PLANETSCOPE_WORKERS local worker processes, until SIGTERM or Ctrl-C. Needs PLANETSCOPE_QUEUE="
+        "procrastinate, PLANETSCOPE_DATABASE_URL (PostgreSQL) and, for several machines, "
+        "PLANETSCOPE_BLOB_URL=s3://bucket/prefix.",
+    )
+    worker.set_defaults(func=_cmd_worker)
     base = sub.add_parser(
         "baseline",
         help="an asset's own healthy baseline in the service's database",

@@ -75,7 +75,9 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     if added:
         log.info("indexed template banks found in the cache", extra={"banks": added})
     app.state.metrics.add_database_gauges(lambda: _counts(sessionmaker))
-    runner = JobRunner(settings, writer, app.state.metrics, app.state.template_cache)
+    # PLANETSCOPE_QUEUE=procrastinate: this node answers the API, `planetscope worker` processes run the jobs
+    role = "api" if settings.queue == "procrastinate" else "local"
+    runner = JobRunner(settings, writer, app.state.metrics, app.state.template_cache, role=role)
     app.state.runner = runner
     await runner.start()
     if app.state.auth.open:
@@ -89,6 +91,8 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
             "database": engine.url.render_as_string(hide_password=True),
             "data_dir": str(settings.data_dir),
             "workers": runner.workers,
+            "queue": settings.queue,
+            "node": runner.node,
         },
     )
     try:

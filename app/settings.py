@@ -64,6 +64,11 @@ class Settings(BaseSettings):
     clock_skew_s: float = Field(300.0, ge=0, description="how far in the future a measured_at may lie [s]")
     log_level: str = Field("INFO", description="logging level of the JSON logs")
     # ------------------------------------------------------------ several nodes (README, "Several nodes")
+    queue: str = Field(
+        "local",
+        description="local: each serve process runs the jobs on its own worker pool; procrastinate: serve "
+        "answers the API and `planetscope worker` processes run the jobs (PostgreSQL only)",
+    )
     node_id: str | None = Field(
         None,
         max_length=64,
@@ -88,6 +93,14 @@ class Settings(BaseSettings):
     s3_endpoint_url: str | None = Field(
         None, description="the S3-compatible store's URL (default: AWS_ENDPOINT_URL, else AWS itself)"
     )
+
+    @field_validator("queue")
+    @classmethod
+    def _queue(cls, value: str) -> str:
+        value = value.lower()
+        if value not in ("local", "procrastinate"):
+            raise ValueError("local or procrastinate")
+        return value
 
     @field_validator("log_level")
     @classmethod

@@ -36,10 +36,26 @@ log = logging.getLogger("planetscope.jobs")
 class JobRunner:
     """Claims queued jobs, runs them on the pool, records their outcome, wakes whoever waits on them."""
 
-    def __init__(self, settings: Settings, sessions: Sessions, metrics: Metrics, cache: Any = None):
+    def __init__(
+        self,
+        settings: Settings,
+        sessions: Sessions,
+        metrics: Metrics,
+        cache: Any = None,
+        role: str = "local",
+    ):
+        """``role``: ``local`` (this process claims and runs the queued jobs: PLANETSCOPE_QUEUE=local), ``api``
+        (an API node of the procrastinate queue: it publishes the jobs it creates and waits on them, its pool
+        only computes spectra) or ``worker`` (``planetscope worker``: runs the deliveries it receives)."""
         from app.blobs import blob_store, template_cache
 
         self.settings = settings
+        self.role = role
+        self.queue: Any = None
+        if role != "local":
+            from app.jobs.queue import Queue
+
+            self.queue = Queue(settings.sqlalchemy_url, settings.lease_s)
         #: the template banks (the data directory's cache, or the blob store's): one instance, its parsed banks kept
         self.cache = cache if cache is not None else template_cache(blob_store(settings))
         self.store = JobStore(sessions)
@@ -90,6 +106,10 @@ class JobRunner:
             requeued += await asyncio.to_thread(self.store.reclaim_expired, self.settings.lease_s)
         if requeued:
             log.info("requeued jobs interrupted by the last shutdown", extra={"jobs": requeued})
+        if self.queue is not None:
+            await self.queue.open()
+            if self.role == "api":
+                self.queue.listen(self._notify_now)
         self.pool.start()
         self._loop = asyncio.get_running_loop()
         self._dispatcher = asyncio.create_task(self._dispatch_loop(), name="job-dispatcher")
@@ -105,13 +125,19 @@ class JobRunner:
         await asyncio.gather(*running, return_exceptions=True)
         await asyncio.to_thread(self.store.requeue_running, self.node)
         await self.pool.stop()
+        if self.queue is not None:
+            await self.queue.close()
 
     async def _heartbeat_loop(self) -> None:
         """Renew the leases of this node's claims; stop the work of claims it lost (cancelled elsewhere, or run
         by another attempt after this node stalled); queue again the jobs of nodes whose lease ran out."""
+        beats = 0
         while not self._stopping:
             await asyncio.sleep(self.heartbeat_s)
+            beats += 1
             try:
+                if self.queue is not None and beats % 5 == 0:
+                    await self.queue.fail_stalled()
                 claims = list(self._claims.values())
                 lost = await asyncio.to_thread(self.store.heartbeat, self.node, claims) if claims else []
                 for job_id in lost:
@@ -153,10 +179,13 @@ class JobRunner:
                     return False
 
     def _notify(self, job_ids: list[str]) -> None:
-        """Wake whoever waits on ``job_ids``; callable from the event loop or from a worker thread."""
+        """Wake whoever waits on ``job_ids``; callable from the event loop or from a worker thread. With the
+        procrastinate queue, the API nodes are told too (NOTIFY)."""
         loop = self._loop
         if loop is None or not job_ids:
             return
+        if self.queue is not None:
+            asyncio.run_coroutine_threadsafe(self._tell(list(job_ids)), loop)
         try:
             on_loop = asyncio.get_running_loop() is loop
         except RuntimeError:
@@ -165,6 +194,12 @@ class JobRunner:
             self._notify_now(job_ids)
         else:
             loop.call_soon_threadsafe(self._notify_now, job_ids)
+
+    async def _tell(self, job_ids: list[str]) -> None:
+        try:
+            await self.queue.notify(job_ids)
+        except Exception:  # noqa: BLE001 - the waiters' poll covers a lost notification
+            log.warning("could not notify the API nodes", exc_info=True)
 
     def _notify_now(self, job_ids: list[str]) -> None:
         for job_id in job_ids:
@@ -177,6 +212,19 @@ class JobRunner:
         while not self._stopping:
             # cleared before the claim, so a wake() that arrives during it is not lost
             self._wakeup.clear()
+            if self.queue is not None:
+                # the procrastinate queue delivers the jobs: this node publishes the queued rows
+                try:
+                    await self.queue.publish()
+                except asyncio.CancelledError:
+                    raise
+                except Exception:  # noqa: BLE001 - the loop must survive a database hiccup
+                    log.exception("job publishing failed; retrying")
+                try:
+                    await asyncio.wait_for(self._wakeup.wait(), 1.0)
+                except TimeoutError:
+                    pass
+                continue
             try:
                 free = self.max_inflight - len(self._tasks)
                 running = {kind: 0 for kind in self.max_inflight_by_kind}
@@ -213,6 +261,27 @@ class JobRunner:
                 await asyncio.wait_for(self._wakeup.wait(), 1.0)
             except TimeoutError:
                 pass
+
+    async def run_one(self, job_id: str) -> None:
+        """Run the job ``job_id`` if it is queued (a delivery of the procrastinate queue; ``planetscope worker``).
+
+        The work runs in a task of its own, registered like a claimed job's, so that the heartbeats renew its
+        lease and a cancel (from any node) or a lost lease stops it without failing the delivery."""
+        claim, failed = await asyncio.to_thread(self.store.claim_id, job_id, self.node)
+        self._notify(failed)
+        if claim is None:
+            return
+        task = asyncio.create_task(self._run(claim), name=f"job-{claim.id}")
+        self._tasks[claim.id], self._kinds[claim.id], self._claims[claim.id] = task, claim.kind, claim
+        try:
+            await asyncio.wait([task])
+        finally:
+            if not task.done():  # the delivery itself was cancelled (the worker stops): so is the work
+                task.cancel()
+            self._tasks.pop(claim.id, None)
+            self._kinds.pop(claim.id, None)
+            self._claims.pop(claim.id, None)
+            self.wake()
 
     async def _run(self, claim: Claim) -> None:
         handlers = {

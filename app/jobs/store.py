@@ -194,6 +194,32 @@ class JobStore:
             session.commit()
         return claimed, failed
 
+    def claim_id(self, job_id: str, node: str) -> tuple[Claim | None, list[str]]:
+        """Claim the job ``job_id`` for ``node`` if it is queued (a delivery of the procrastinate queue): the claim
+        (None when the row is not queued: already run, running elsewhere, cancelled), and the ids of jobs that
+        failed instead because they were interrupted too often."""
+        with self.sessions() as session:
+            row = session.scalars(
+                select(JobRow).where(JobRow.id == job_id).with_for_update(skip_locked=True)
+            ).one_or_none()
+            if row is None or row.status != JobStatus.QUEUED:
+                return None, []
+            if row.attempts >= MAX_INTERRUPTIONS:
+                error = {
+                    "title": "interrupted too often",
+                    "detail": f"the job was interrupted {row.attempts} times; it is not tried again",
+                }
+                row.status, row.error, row.finished_at = JobStatus.FAILED, error, utcnow()
+                fail_subject(session, row, error)
+                session.commit()
+                return None, [row.id]
+            now = utcnow()
+            row.status, row.started_at, row.attempts = JobStatus.RUNNING, now, row.attempts + 1
+            row.node_id, row.heartbeat_at = node, now
+            claim = Claim(row.id, row.kind, row.params, row.owner, row.asset_id, row.attempts)
+            session.commit()
+        return claim, []
+
     def _held(self, session: Session, claim: Claim, lock: bool = False) -> JobRow | None:
         """The job row if ``claim`` still holds it (running, same attempt), else None."""
         query = select(JobRow).where(JobRow.id == claim.id)

@@ -1,0 +1,85 @@
+"""``planetscope worker``: one worker node of the procrastinate queue (:mod:`app.jobs.queue`).
+
+It migrates the database (under the advisory lock), starts a :class:`~app.jobs.runner.JobRunner` in the
+``worker`` role (its local process pool, heartbeats, publishing) and two procrastinate workers in its event
+loop: one on the ``diagnosis`` queue with one slot per worker process, one on ``simulation`` and ``template``
+with the slots not reserved for diagnoses (PLANETSCOPE_RESERVED_DIAGNOSIS_WORKERS), so a backlog of builds
+never stands between a diagnosis and a worker. The numerical work runs in the pool's processes, never on the
+event loop, so heartbeats keep beating through a long build.
+
+SIGTERM or SIGINT: the running jobs are stopped and queued again (their next attempt runs elsewhere), the
+pool stops, the process exits 0.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import signal
+
+from app.settings import Settings
+
+log = logging.getLogger("planetscope.worker")
+
+
+async def run_worker(settings: Settings) -> None:
+    from app import db
+    from app.jobs import queue as queue_module
+    from app.jobs.runner import JobRunner
+    from app.metrics import Metrics
+
+    await asyncio.to_thread(db.migrate, settings.sqlalchemy_url)
+    engine = db.make_engine(settings.sqlalchemy_url)
+    runner = JobRunner(settings, db.WriteSessions(engine), Metrics(), role="worker")
+    await runner.start()
+    queue_module._RUNNER = runner
+    stop = asyncio.Event()
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        loop.add_signal_handler(sig, stop.set)
+    app = runner.queue.app
+    common = {
+        "install_signal_handlers": False,
+        "listen_notify": True,
+        "fetch_job_polling_interval": 1.0,
+        "delete_jobs": "successful",
+        # a worker is dead after PLANETSCOPE_LEASE_S without a beat, as a job row's lease (app/jobs/queue.py)
+        "update_heartbeat_interval": settings.lease_s / 3.0,
+        "stalled_worker_timeout": settings.lease_s,
+    }
+    consumers = [
+        asyncio.create_task(
+            app.run_worker_async(
+                queues=["diagnosis"], concurrency=runner.workers, name=f"{runner.node}-diagnosis", **common
+            ),
+            name="procrastinate-diagnosis",
+        ),
+        asyncio.create_task(
+            app.run_worker_async(
+                queues=["simulation", "template"],
+                concurrency=runner.background_slots,
+                name=f"{runner.node}-background",
+                **common,
+            ),
+            name="procrastinate-background",
+        ),
+    ]
+    log.info(
+        "worker started",
+        extra={"node": runner.node, "workers": runner.workers, "background_slots": runner.background_slots},
+    )
+    stopper = asyncio.create_task(stop.wait())
+    try:
+        done, _ = await asyncio.wait([stopper, *consumers], return_when=asyncio.FIRST_COMPLETED)
+        for task in done:
+            if task is not stopper and task.exception() is not None:
+                log.error("a queue consumer stopped", exc_info=task.exception())
+    finally:
+        # the work first (its rows go back to the queue, for other workers), then the consumers
+        await runner.stop()
+        for task in (stopper, *consumers):
+            task.cancel()
+        await asyncio.gather(stopper, *consumers, return_exceptions=True)
+        queue_module._RUNNER = None
+        engine.dispose()
+        log.info("worker stopped; its running jobs were put back in the queue", extra={"node": runner.node})

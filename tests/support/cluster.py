@@ -1,0 +1,165 @@
+"""Several nodes on loopback for the multi-node proofs (tests/app/test_cluster.py, benchmarks/distributed.py):
+``planetscope serve`` and ``planetscope worker`` processes with PLANETSCOPE_QUEUE=procrastinate, one shared
+PostgreSQL database and one S3 bucket (moto's server), each node with its own empty data directory so that
+any remaining local-disk coupling fails.
+
+Every process runs in its own session (its pool workers share its group), so a test can SIGKILL, SIGSTOP or
+SIGCONT a whole node; :meth:`Cluster.close` kills whatever is left, even after a failure.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import httpx
+
+from tests.support import PROJECT_ROOT
+from tests.support.crash import Server, _group_members, server_env
+
+
+class Worker:
+    """One ``planetscope worker`` process in its own session."""
+
+    def __init__(self, name: str, env: dict[str, str], log_path: Path):
+        self.name = name
+        self.log_path = log_path
+        self._log = open(log_path, "ab")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "app.cli", "worker"],
+            env=env,
+            cwd=PROJECT_ROOT,
+            stdin=subprocess.DEVNULL,
+            stdout=self._log,
+            stderr=self._log,
+            start_new_session=True,
+        )
+        self.pgid = self.proc.pid
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def signal_group(self, sig: int) -> None:
+        try:
+            os.killpg(self.pgid, sig)
+        except ProcessLookupError:
+            pass
+
+    def pool_pids(self) -> list[int]:
+        return [pid for pid, state in _group_members(self.pgid) if pid != self.proc.pid and state != "Z"]
+
+    def terminate(self, timeout_s: float = 60.0) -> int | None:
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            return self.proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def close(self) -> None:
+        self.signal_group(signal.SIGCONT)
+        self.signal_group(signal.SIGKILL)
+        try:
+            self.proc.wait(10)
+        except subprocess.TimeoutExpired:
+            pass
+        self._log.close()
+
+    def log(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text(errors="replace")[-6000:]
+
+
+class Cluster:
+    """API nodes and worker nodes on one database and one bucket."""
+
+    def __init__(
+        self,
+        root: Path,
+        database_url: str,
+        blob_url: str,
+        s3_env: dict[str, str],
+        *,
+        lease_s: float = 6.0,
+        pool_workers: int = 1,
+        sync_budget_s: float = 20.0,
+    ):
+        self.root = Path(root)
+        self.database_url = database_url
+        self.blob_url = blob_url
+        self.s3_env = s3_env
+        self.lease_s = lease_s
+        self.pool_workers = pool_workers
+        self.sync_budget_s = sync_budget_s
+        self.servers: dict[str, Server] = {}
+        self.workers: dict[str, Worker] = {}
+        self.client = httpx.Client(timeout=60)
+
+    def env(self, name: str) -> dict[str, str]:
+        data = self.root / name / "data"
+        data.mkdir(parents=True, exist_ok=True)
+        env = server_env(data, workers=self.pool_workers, sync_budget_s=self.sync_budget_s)
+        env.update(self.s3_env)
+        env.update(
+            {
+                "PLANETSCOPE_DATABASE_URL": self.database_url,
+                "PLANETSCOPE_QUEUE": "procrastinate",
+                "PLANETSCOPE_BLOB_URL": self.blob_url,
+                "PLANETSCOPE_NODE_ID": name,
+                "PLANETSCOPE_LEASE_S": str(self.lease_s),
+                "PLANETSCOPE_RESERVED_DIAGNOSIS_WORKERS": "0",
+            }
+        )
+        return env
+
+    def start_server(self, name: str) -> Server:
+        server = Server(self.env(name), self.root / f"{name}.log")
+        self.servers[name] = server
+        return server
+
+    def start_worker(self, name: str) -> Worker:
+        worker = Worker(name, self.env(name), self.root / f"{name}.log")
+        self.workers[name] = worker
+        return worker
+
+    def wait_ready(self, timeout_s: float = 120.0) -> None:
+        for server in self.servers.values():
+            server.wait_ready(self.client, timeout_s)
+        deadline = time.monotonic() + timeout_s
+        for worker in self.workers.values():
+            while "worker started" not in worker.log():
+                if not worker.alive():
+                    raise AssertionError(f"worker {worker.name} exited:\n{worker.log()}")
+                if time.monotonic() > deadline:
+                    raise AssertionError(f"worker {worker.name} did not start:\n{worker.log()}")
+                time.sleep(0.2)
+
+    def url(self, name: str) -> str:
+        return self.servers[name].base_url
+
+    def job(self, node: str, job_id: str) -> dict[str, Any]:
+        return self.client.get(f"{self.url(node)}/v1/jobs/{job_id}").json()
+
+    def wait_job(self, node: str, job_id: str, timeout_s: float = 120.0) -> dict[str, Any]:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            job = self.job(node, job_id)
+            if job["status"] in ("done", "failed", "cancelled") or time.monotonic() > deadline:
+                return job
+            time.sleep(0.1)
+
+    def logs(self) -> str:
+        parts = [f"--- {n}\n{s.log()}" for n, s in self.servers.items()]
+        parts += [f"--- {n}\n{w.log()}" for n, w in self.workers.items()]
+        return "\n".join(parts)
+
+    def close(self) -> None:
+        for worker in self.workers.values():
+            worker.close()
+        for server in self.servers.values():
+            server.close()
+        self.client.close()
