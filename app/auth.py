@@ -91,12 +91,43 @@ class TokenBucket:
             return (1.0 - tokens) / self.rate
 
 
+class SharedTokenBucket:
+    """The :class:`TokenBucket` of every node at once: one row per key in PostgreSQL's ``rate_buckets``,
+    refilled and taken in one atomic statement on the server's clock, so N API nodes allow a key its rate
+    once, not N times (PLANETSCOPE_QUEUE=procrastinate). One round trip per request."""
+
+    TAKE = """
+        INSERT INTO rate_buckets AS b (key_id, tokens, updated_s, admitted)
+        VALUES (:who, :burst - 1, EXTRACT(EPOCH FROM clock_timestamp()), true)
+        ON CONFLICT (key_id) DO UPDATE SET
+            tokens = LEAST(:burst, b.tokens + (EXTRACT(EPOCH FROM clock_timestamp()) - b.updated_s) * :rate)
+                     - CASE WHEN LEAST(:burst, b.tokens + (EXTRACT(EPOCH FROM clock_timestamp()) - b.updated_s)
+                                       * :rate) >= 1 THEN 1 ELSE 0 END,
+            admitted = LEAST(:burst, b.tokens + (EXTRACT(EPOCH FROM clock_timestamp()) - b.updated_s) * :rate) >= 1,
+            updated_s = EXTRACT(EPOCH FROM clock_timestamp())
+        RETURNING tokens, admitted
+    """
+
+    def __init__(self, engine: Any, rate_per_s: float, burst: float):
+        self.engine, self.rate, self.burst = engine, rate_per_s, burst
+
+    def take(self, who: str) -> float:
+        """0 when a request may go, else the seconds until it may."""
+        from sqlalchemy import text
+
+        with self.engine.begin() as conn:
+            tokens, admitted = conn.execute(text(self.TAKE), {"who": who, "burst": self.burst, "rate": self.rate}).one()
+        return 0.0 if admitted else (1.0 - float(tokens)) / self.rate
+
+
 class Authenticator:
     def __init__(self, keys_file: Path | None, rate_per_minute: float, burst: float):
         self.store = KeyStore(keys_file) if keys_file else None
         self._cache: tuple[Any, list[ApiKey]] | None = None
         self._lock = threading.Lock()
         self.bucket = TokenBucket(rate_per_minute / 60.0, burst)
+        #: set by the service when the rate is shared by every node (SharedTokenBucket)
+        self.shared: SharedTokenBucket | None = None
 
     @property
     def open(self) -> bool:
@@ -125,18 +156,30 @@ class Authenticator:
             log.error("the keys file cannot be read", extra={"reason": exc.message})
             return "unreadable (the service log says why)"
 
-    def admit(self, request: Request) -> Principal:
-        """Authenticate and take one request from the key's rate; the caller, or a Problem (401/403/429)."""
+    def admit(self, request: Request, rate: bool = True) -> Principal:
+        """Authenticate and take one request from the key's rate (this process's bucket; ``rate=False``: the
+        caller takes it from the shared one, :meth:`take_shared`); the caller, or a Problem (401/403/429)."""
         principal = self.authenticate(request)
         request.state.principal = principal
-        wait = self.bucket.take(principal.id)
+        if rate:
+            self.refuse_if(self.bucket.take(principal.id))
+        return principal
+
+    async def take_shared(self, principal: Principal) -> None:
+        """Take one request from the key's rate shared by every node (a Problem 429 when it is spent)."""
+        import asyncio
+
+        assert self.shared is not None
+        self.refuse_if(await asyncio.to_thread(self.shared.take, principal.id))
+
+    @staticmethod
+    def refuse_if(wait: float) -> None:
         if wait > 0:
             raise Problem(
                 429,
                 f"more than the key's rate of requests; retry in {wait:.2f} s",
                 headers={"Retry-After": str(max(1, math.ceil(wait)))},
             )
-        return principal
 
     def authenticate(self, request: Request) -> Principal:
         if self.store is None:

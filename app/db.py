@@ -21,6 +21,7 @@ from typing import Any
 
 from sqlalchemy import (
     JSON,
+    Boolean,
     DateTime,
     Float,
     ForeignKey,
@@ -163,6 +164,16 @@ class TemplateSetRow(Base):
     analysis_version: Mapped[str] = mapped_column(String(16))
     build_seconds: Mapped[float] = mapped_column(Float)
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class RateBucketRow(Base):
+    """A key's request bucket shared by every API node (PLANETSCOPE_QUEUE=procrastinate; app.auth)."""
+
+    __tablename__ = "rate_buckets"
+    key_id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    tokens: Mapped[float] = mapped_column(Float)
+    updated_s: Mapped[float] = mapped_column(Float)  # the database server's clock, seconds since the epoch
+    admitted: Mapped[bool] = mapped_column(Boolean)
 
 
 class BaselineRow(Base):

@@ -75,6 +75,11 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     if added:
         log.info("indexed template banks found in the cache", extra={"banks": added})
     app.state.metrics.add_database_gauges(lambda: _counts(sessionmaker))
+    if settings.queue == "procrastinate":
+        # several API nodes: each key's rate is one bucket in the database, not one per node
+        from app.auth import SharedTokenBucket
+
+        app.state.auth.shared = SharedTokenBucket(engine, settings.rate_limit_per_minute / 60.0, settings.rate_burst)
     # PLANETSCOPE_QUEUE=procrastinate: this node answers the API, `planetscope worker` processes run the jobs
     role = "api" if settings.queue == "procrastinate" else "local"
     runner = JobRunner(settings, writer, app.state.metrics, app.state.template_cache, role=role)

@@ -70,7 +70,9 @@ class AccessMiddleware:
         if path.startswith("/v1/") or path == "/v1":
             # who asks is settled before the body is read: an unknown client cannot make us parse an upload
             try:
-                self.auth.admit(Request(scope))
+                principal = self.auth.admit(Request(scope), rate=self.auth.shared is None)
+                if self.auth.shared is not None:  # several API nodes: the rate is the database's
+                    await self.auth.take_shared(principal)
             except Problem as refused:
                 problem = refused
         length = headers.get("content-length")

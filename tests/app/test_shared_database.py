@@ -330,3 +330,44 @@ def test_serve_killed_leaves_no_worker_behind(tmp_path):
         assert not [pid for pid in workers if _alive(pid)], "worker processes outlived serve"
     finally:
         server.close()
+
+
+def test_the_rate_is_one_bucket_for_every_node(shared):
+    """Two nodes' shared buckets on one database: a key's burst of 3 is 3 requests in all, not 3 per node;
+    the refusal says how long to wait, and a refused request takes nothing."""
+    from app.auth import SharedTokenBucket
+
+    url, _, _ = shared
+    engines = [make_engine(url), make_engine(url)]
+    try:
+        a, b = (SharedTokenBucket(e, rate_per_s=1 / 60.0, burst=3) for e in engines)
+        waits = [bucket.take("key-1") for bucket in (a, b, a, b, a)]
+        assert waits[:3] == [0.0, 0.0, 0.0]
+        assert 59.0 < waits[3] <= 60.0 and 59.0 < waits[4] <= 60.0  # the refusals took no token
+        assert b.take("key-2") == 0.0  # another key has its own bucket
+    finally:
+        for engine in engines:
+            engine.dispose()
+
+
+@pytest.mark.slow  # two services with their worker pools (about 15 s)
+def test_two_api_nodes_share_a_key_rate(tmp_path, fresh_postgres_url):
+    """Two API nodes (PLANETSCOPE_QUEUE=procrastinate) on one database: requests alternating between them
+    get the key's burst once in all, then 429 from both."""
+    from tests.support.service import start_service
+
+    common = {
+        "database_url": fresh_postgres_url,
+        "queue": "procrastinate",
+        "rate_burst": 3,
+        "rate_limit_per_minute": 1,
+        "workers": 1,
+    }
+    with (
+        start_service(tmp_path / "a", **common) as a,
+        start_service(tmp_path / "b", **common) as b,
+    ):
+        codes = [client.get("/v1/assets").status_code for client in (a, b, a, b, a)]
+        assert codes == [200, 200, 200, 429, 429]
+        refused = b.get("/v1/assets")
+        assert refused.status_code == 429 and int(refused.headers["Retry-After"]) >= 1
