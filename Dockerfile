@@ -9,7 +9,9 @@ WORKDIR /opt/planetscope
 COPY pyproject.toml README.md LICENSE ./
 COPY model ./model
 COPY app ./app
-RUN pip install . && useradd --system --home /data planetscope \
+# EXTRAS=distributed adds procrastinate and boto3 for several nodes (docker-compose.yml)
+ARG EXTRAS=""
+RUN pip install ".${EXTRAS:+[$EXTRAS]}" && useradd --system --home /data planetscope \
     && mkdir -p /data "$NUMBA_CACHE_DIR" && chown planetscope /data "$NUMBA_CACHE_DIR"
 USER planetscope
 # compile the kernel once at build time so a container start does not pay for it
