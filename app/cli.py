@@ -286,12 +286,54 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_templates_envelope(args: argparse.Namespace, gearbox: Any) -> int:
+    """``templates build --envelope``: queue the banks of a power curve as template jobs (app/fleet.py)."""
+    import time
+
+    from app.db import WriteSessions
+    from app.fleet import job_progress, parse_curve, queue_envelope
+    from model.diagnosis.templates import DEFAULT_DEGREES
+    from model.errors import InputError
+
+    try:
+        curve = parse_curve(args.envelope)
+    except ValueError as exc:
+        raise InputError("--envelope", str(exc)) from None
+    _, engine = _database()
+    sessions = WriteSessions(engine)
+    try:
+        queued = queue_envelope(sessions, gearbox, curve, args.fs_hz, args.degrees_percent or DEFAULT_DEGREES)
+        print(json.dumps({k: v for k, v in queued.items() if k != "jobs"} | {"jobs": len(queued["jobs"])}))
+        if args.wait and queued["jobs"]:
+            while True:
+                counts = job_progress(sessions, queued["jobs"])
+                ended = sum(counts.get(s, 0) for s in ("done", "failed", "cancelled"))
+                print(
+                    f"banks: {counts.get('done', 0)} built, {counts.get('running', 0)} building, "
+                    f"{counts.get('queued', 0)} queued, {ended - counts.get('done', 0)} failed, of "
+                    f"{len(queued['jobs'])}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                if ended == len(queued["jobs"]):
+                    return 0 if counts.get("done", 0) == ended else 1
+                time.sleep(5.0)
+    finally:
+        engine.dispose()
+    return 0
+
+
 def _cmd_templates_build(args: argparse.Namespace) -> int:
     from model.diagnosis.chain import template_duration
     from model.diagnosis.templates import DEFAULT_DEGREES, build_bank
+    from model.errors import InputError
     from model.physics.parameters import resolve_gearbox
 
     gearbox = resolve_gearbox(_load_gearbox(args.gearbox))
+    if (args.envelope is None) == (args.speed_rpm is None):
+        raise InputError("--speed-rpm", "give either --speed-rpm (one bank) or --envelope (a power curve)")
+    if args.envelope is not None:
+        return _cmd_templates_envelope(args, gearbox)
     duration = args.duration_s if args.duration_s is not None else template_duration(args.speed_rpm)
     with _ProgressBar("templates") as bar:
         bank = build_bank(
@@ -596,7 +638,16 @@ def build_parser() -> argparse.ArgumentParser:
     tpl = sub.add_parser("templates", help="template banks")
     tsub = tpl.add_subparsers(dest="templates_command", required=True)
     build = tsub.add_parser("build", help="build (or find) the template bank of an operating point")
-    build.add_argument("--speed-rpm", type=float, required=True, help="carrier speed [rpm]")
+    build.add_argument("--speed-rpm", type=float, default=None, help="carrier speed [rpm] (one bank, built here)")
+    build.add_argument(
+        "--envelope",
+        nargs="+",
+        metavar="RPM:KW",
+        default=None,
+        help="instead of one bank: a power curve of speed [rpm] : power [kW] pairs; queues the jobs of every "
+        "bank a record on it can need, for the service's workers (serve's pool, or every planetscope worker)",
+    )
+    build.add_argument("--wait", action="store_true", help="with --envelope: follow the jobs until every bank is built")
     build.add_argument("--power-kw", type=float, default=None, help="transmitted power [kW] (default: rated)")
     build.add_argument("--fs-hz", type=float, default=5120.0, help="sampling rate [Hz] (default 5120)")
     build.add_argument(

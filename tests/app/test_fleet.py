@@ -1,0 +1,72 @@
+"""Fleet work (app/fleet.py): the banks of an operating envelope queued once as template jobs."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from app.fleet import envelope_points, parse_curve, queue_envelope
+from tests.support import PROJECT_ROOT
+
+
+def test_parse_curve_and_its_refusals():
+    assert parse_curve(["12:2000", "6:200,9:800"]) == [(6.0, 200.0), (9.0, 800.0), (12.0, 2000.0)]
+    for bad in (["12"], ["a:b"], ["12:-5"], []):
+        with pytest.raises(ValueError):
+            parse_curve(bad)
+
+
+def test_envelope_points_are_the_banks_records_on_the_curve_build():
+    """Every point of the curve finds the bank its diagnosis would build among the envelope's; the grid is 1 %
+    of speed, so a 10.8-12 rpm stretch needs a bank at about every 1 % of speed, and no two alike."""
+    from model.diagnosis.templates import normalise_operating_point
+    from model.physics.parameters import resolve_gearbox
+
+    box = resolve_gearbox("paper-2mw")
+    curve = [(10.8, 1500.0), (12.0, 2000.0)]
+    points = envelope_points(box, curve)
+    assert len(points) == len(set(points))
+    speeds = sorted({s for s, _ in points})
+    assert 11 <= len(speeds) <= 12  # ln(12 / 10.8) / ln(1.01) = 10.6 grid steps
+    assert all(b / a > 1.009 for a, b in zip(speeds, speeds[1:], strict=False))
+    for speed in (10.8, 11.1, 11.5, 11.93, 12.0):
+        power = 1500.0 + (speed - 10.8) / 1.2 * 500.0
+        assert normalise_operating_point(box, speed, power) in points
+
+
+def test_queue_envelope_queues_each_bank_once(tmp_path):
+    from app.db import JobRow, WriteSessions, make_engine, migrate
+    from model.physics.parameters import resolve_gearbox
+
+    url = f"sqlite:///{tmp_path / 'p.db'}"
+    migrate(url)
+    engine = make_engine(url)
+    sessions = WriteSessions(engine)
+    box = resolve_gearbox("paper-2mw")
+    curve = [(11.5, 1800.0), (12.0, 2000.0)]
+    first = queue_envelope(sessions, box, curve, 2048.0, [0, 40])
+    assert first["banks"] == len(envelope_points(box, curve)) and first["queued"] == first["banks"]
+    again = queue_envelope(sessions, box, curve, 2048.0, [0, 40])
+    assert again["queued"] == 0 and sorted(again["jobs"]) == sorted(first["jobs"])
+    with sessions() as session:
+        jobs = session.query(JobRow).filter(JobRow.kind == "template").all()
+        assert len(jobs) == first["banks"] and {j.status for j in jobs} == {"queued"}
+        assert len({j.dedup_key for j in jobs}) == len(jobs)
+    engine.dispose()
+
+
+def test_cli_envelope(tmp_path):
+    """The command prints what it queued; a bad pair is an error naming --envelope."""
+    env = {"PLANETSCOPE_DATA_DIR": str(tmp_path), "PATH": "/usr/bin:/bin", "PYTHONPATH": str(PROJECT_ROOT)}
+    run = [sys.executable, "-m", "app.cli", "templates", "build", "--fs-hz", "2048", "--degrees-percent", "0", "40"]
+    done = subprocess.run([*run, "--envelope", "11.8:1900", "12:2000"], env=env, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert out["queued"] == out["banks"] == out["jobs"] > 0 and out["built"] == 0
+    bad = subprocess.run([*run, "--envelope", "12"], env=env, capture_output=True, text=True)
+    assert bad.returncode != 0 and "--envelope" in bad.stderr
+    both = subprocess.run([*run, "--envelope", "12:2000", "--speed-rpm", "12"], env=env, capture_output=True, text=True)
+    assert both.returncode != 0 and "--speed-rpm" in both.stderr
