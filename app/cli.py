@@ -4,7 +4,8 @@ Subcommands: ``simulate`` (a reference record from the embedded joint model),
 ``analyze`` (spectra, envelope and the planetary line features of a record),
 ``diagnose`` (the looseness severity of a record against simulated templates),
 ``templates build`` (a template bank ahead of time), ``serve`` (the HTTP
-service), ``worker`` (jobs from the shared queue), ``baseline set|show|clear`` (an asset's own healthy baseline, in the
+service), ``worker`` (jobs from the shared queue), ``reanalyze`` (stored records under the current
+model), ``baseline set|show|clear`` (an asset's own healthy baseline, in the
 service's database), ``keys create|list|revoke`` (the service's API keys, in
 ``PLANETSCOPE_API_KEYS_FILE``).
 """
@@ -286,12 +287,58 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_templates_envelope(args: argparse.Namespace, gearbox: Any) -> int:
-    """``templates build --envelope``: queue the banks of a power curve as template jobs (app/fleet.py)."""
+def _follow(sessions: Any, job_ids: list[str], what: str) -> int:
+    """Print the progress of ``job_ids`` every 5 s until each has ended; 0 when all are done."""
     import time
 
+    from app.fleet import job_progress
+
+    while True:
+        counts = job_progress(sessions, job_ids)
+        ended = sum(counts.get(s, 0) for s in ("done", "failed", "cancelled"))
+        print(
+            f"{what}: {counts.get('done', 0)} done, {counts.get('running', 0)} running, "
+            f"{counts.get('queued', 0)} queued, {ended - counts.get('done', 0)} failed, of {len(job_ids)}",
+            file=sys.stderr,
+            flush=True,
+        )
+        if ended == len(job_ids):
+            return 0 if counts.get("done", 0) == ended else 1
+        time.sleep(5.0)
+
+
+def _cmd_reanalyze(args: argparse.Namespace) -> int:
+    """``planetscope reanalyze``: queue re-analyses of stored diagnoses under the current model (app/fleet.py)."""
+    import datetime as dt
+
     from app.db import WriteSessions
-    from app.fleet import job_progress, parse_curve, queue_envelope
+    from app.fleet import queue_reanalysis
+    from model.errors import InputError
+
+    since = None
+    if args.since is not None:
+        try:
+            since = dt.datetime.fromisoformat(args.since.replace("Z", "+00:00"))
+        except ValueError:
+            raise InputError("--since", f"an ISO 8601 time such as 2026-01-01T00:00:00Z, not {args.since!r}") from None
+        if since.tzinfo is None:
+            raise InputError("--since", "give the zone, e.g. 2026-01-01T00:00:00Z")
+    _, engine = _database()
+    sessions = WriteSessions(engine)
+    try:
+        queued = queue_reanalysis(sessions, asset_id=args.asset, since=since, everything=args.all, chunk=args.chunk)
+        print(json.dumps({"selected": queued["selected"], "queued": queued["queued"]}))
+        if args.wait and queued["jobs"]:
+            return _follow(sessions, queued["jobs"], "re-analyses")
+    finally:
+        engine.dispose()
+    return 0
+
+
+def _cmd_templates_envelope(args: argparse.Namespace, gearbox: Any) -> int:
+    """``templates build --envelope``: queue the banks of a power curve as template jobs (app/fleet.py)."""
+    from app.db import WriteSessions
+    from app.fleet import parse_curve, queue_envelope
     from model.diagnosis.templates import DEFAULT_DEGREES
     from model.errors import InputError
 
@@ -305,19 +352,7 @@ def _cmd_templates_envelope(args: argparse.Namespace, gearbox: Any) -> int:
         queued = queue_envelope(sessions, gearbox, curve, args.fs_hz, args.degrees_percent or DEFAULT_DEGREES)
         print(json.dumps({k: v for k, v in queued.items() if k != "jobs"} | {"jobs": len(queued["jobs"])}))
         if args.wait and queued["jobs"]:
-            while True:
-                counts = job_progress(sessions, queued["jobs"])
-                ended = sum(counts.get(s, 0) for s in ("done", "failed", "cancelled"))
-                print(
-                    f"banks: {counts.get('done', 0)} built, {counts.get('running', 0)} building, "
-                    f"{counts.get('queued', 0)} queued, {ended - counts.get('done', 0)} failed, of "
-                    f"{len(queued['jobs'])}",
-                    file=sys.stderr,
-                    flush=True,
-                )
-                if ended == len(queued["jobs"]):
-                    return 0 if counts.get("done", 0) == ended else 1
-                time.sleep(5.0)
+            return _follow(sessions, queued["jobs"], "banks")
     finally:
         engine.dispose()
     return 0
@@ -687,6 +722,19 @@ def build_parser() -> argparse.ArgumentParser:
         "PLANETSCOPE_BLOB_URL=s3://bucket/prefix.",
     )
     worker.set_defaults(func=_cmd_worker)
+    re = sub.add_parser(
+        "reanalyze",
+        help="re-run stored diagnoses under the current model (jobs for the service's workers)",
+        description="Queue a re-analysis of each done diagnosis whose templates came from another model or "
+        "analysis version (--all: every one), for the workers of the service's database; the new outcome "
+        "replaces the diagnosis's and the old one is kept in its history.",
+    )
+    re.add_argument("--asset", default=None, help="only this asset's diagnoses")
+    re.add_argument("--since", default=None, help="only records measured at or after this time (ISO 8601, UTC)")
+    re.add_argument("--all", action="store_true", help="every done diagnosis, whatever its model version")
+    re.add_argument("--chunk", type=int, default=500, help="jobs queued per transaction (default 500)")
+    re.add_argument("--wait", action="store_true", help="follow the jobs until every one has ended")
+    re.set_defaults(func=_cmd_reanalyze)
     base = sub.add_parser(
         "baseline",
         help="an asset's own healthy baseline in the service's database",

@@ -95,6 +95,8 @@ class DiagnosisRow(Base):
     job_id: Mapped[str | None] = mapped_column(String(40))
     template_set_id: Mapped[str | None] = mapped_column(String(64))
     owner: Mapped[str] = mapped_column(String(64))
+    #: the earlier outcomes of this record, newest last, each replaced by a re-analysis (planetscope reanalyze)
+    history: Mapped[list | None] = mapped_column(JSON)
     __table_args__ = (
         UniqueConstraint("idempotency_owner", "idempotency_key", name="uq_diagnoses_idempotency"),
         Index("ix_diagnoses_asset_measured", "asset_id", "measured_at", "id"),

@@ -33,6 +33,10 @@ def diagnosis_document(row: DiagnosisRow) -> dict[str, Any]:
         doc["evidence"] = list(row.result.get("evidence") or [])
     if row.error:
         doc["error"] = row.error
+    doc["history"] = [
+        {k: entry.get(k) for k in ("replaced_at", "template_set_id", "model_version", "state", "degree_percent")}
+        for entry in row.history or []
+    ]
     return doc
 
 

@@ -1,4 +1,5 @@
-"""Fleet work: the template banks of a whole operating envelope, queued as jobs for the service's workers.
+"""Fleet work: the template banks of a whole operating envelope, and the re-analysis of stored records under
+the current model, queued as jobs for the service's workers.
 
 ``planetscope templates build --envelope 6:200 9:800 12:2000`` takes a power curve (carrier speed [rpm] and
 power [kW] pairs), walks it in steps of a quarter of the bank grid's speed step (1 % of speed), and queues one
@@ -97,3 +98,74 @@ def job_progress(sessions: Any, job_ids: Sequence[str]) -> dict[str, int]:
                 select(JobRow.status, func.count()).where(JobRow.id.in_(list(job_ids))).group_by(JobRow.status)
             ).all()
         )
+
+
+def queue_reanalysis(
+    sessions: Any,
+    *,
+    asset_id: str | None = None,
+    since: Any = None,
+    everything: bool = False,
+    chunk: int = 500,
+) -> dict[str, Any]:
+    """Queue a re-analysis job for each done diagnosis (of ``asset_id``, measured at or after ``since``) that was
+    matched with templates of another model or analysis version than the current one (``everything``: each
+    done diagnosis), ``chunk`` jobs per transaction, oldest record first. A diagnosis whose re-analysis is
+    already queued or running gets no second one. ``{"selected", "queued", "jobs"}``.
+
+    The jobs run after every other kind of work (their own kind, ``reanalysis``, lowest priority); each one
+    re-runs the stored record through the current model, and its outcome replaces the diagnosis's while the
+    replaced one moves to the diagnosis's ``history``. A failed re-analysis leaves the diagnosis as it was."""
+    from sqlalchemy import or_, select
+
+    from app.db import DiagnosisRow, JobRow, TemplateSetRow
+    from app.jobs.status import ACTIVE, JobKind, JobStatus
+    from app.jobs.store import new_id
+    from model.diagnosis.analysis import ANALYSIS_VERSION
+    from model.version import MODEL_VERSION
+
+    query = (
+        select(DiagnosisRow.id, DiagnosisRow.asset_id)
+        .outerjoin(TemplateSetRow, TemplateSetRow.id == DiagnosisRow.template_set_id)
+        .where(DiagnosisRow.status == "done")
+    )
+    if asset_id is not None:
+        query = query.where(DiagnosisRow.asset_id == asset_id)
+    if since is not None:
+        query = query.where(DiagnosisRow.measured_at >= since)
+    if not everything:
+        query = query.where(
+            or_(
+                TemplateSetRow.id.is_(None),
+                TemplateSetRow.model_version != MODEL_VERSION,
+                TemplateSetRow.analysis_version != ANALYSIS_VERSION,
+            )
+        )
+    with sessions() as session:
+        selected = session.execute(query.order_by(DiagnosisRow.measured_at, DiagnosisRow.id)).all()
+        active = set(
+            session.scalars(
+                select(JobRow.dedup_key).where(JobRow.kind == JobKind.REANALYSIS, JobRow.status.in_(ACTIVE))
+            ).all()
+        )
+    jobs: list[str] = []
+    todo = [(d, a) for d, a in selected if f"re:{d}" not in active]
+    for start in range(0, len(todo), chunk):
+        with sessions() as session:
+            for diagnosis_id, asset in todo[start : start + chunk]:
+                job = JobRow(
+                    id=new_id("job"),
+                    kind=JobKind.REANALYSIS,
+                    status=JobStatus.QUEUED,
+                    progress=0.0,
+                    params={"diagnosis_id": diagnosis_id},
+                    dedup_key=f"re:{diagnosis_id}",
+                    owner="cli:reanalyze",
+                    asset_id=asset,
+                    result_url=f"/v1/diagnoses/{diagnosis_id}",
+                    attempts=0,
+                )
+                session.add(job)
+                jobs.append(job.id)
+            session.commit()
+    return {"selected": len(selected), "queued": len(jobs), "jobs": jobs}

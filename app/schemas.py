@@ -227,6 +227,16 @@ class Iso10816(BaseModel):
     value: float | None = None
 
 
+class HistoryEntry(BaseModel):
+    """An earlier outcome of a diagnosis, replaced by a re-analysis under a newer model."""
+
+    replaced_at: dt.datetime
+    template_set_id: str | None = None
+    model_version: str | None = Field(None, description="the model version of the templates it was matched with")
+    state: str | None = None
+    degree_percent: float | None = Field(None, description="[%]")
+
+
 class Diagnosis(BaseModel):
     id: str = Field(..., examples=["dg_5f0c2a9e4b7d4c1a8e3f6b2d"])
     asset_id: str
@@ -241,6 +251,9 @@ class Diagnosis(BaseModel):
     iso_10816_21: Iso10816 | None = Field(None, description="ISO 10816-21 zone where the record's band allows it")
     job_id: str | None = None
     error: dict[str, Any] | None = Field(None, description="why a failed diagnosis failed")
+    history: list[HistoryEntry] = Field(
+        default_factory=list, description="earlier outcomes of this record, replaced by re-analyses; oldest first"
+    )
 
 
 class Accepted(BaseModel):
@@ -467,7 +480,7 @@ class Kinematics(BaseModel):
 # ------------------------------------------------------------------ jobs
 class Job(BaseModel):
     id: str
-    kind: Literal["diagnosis", "template", "simulation"]
+    kind: Literal["diagnosis", "template", "simulation", "reanalysis"]
     status: Literal["queued", "running", "done", "failed", "cancelled"]
     progress: float = Field(..., ge=0, le=1)
     result_url: str | None = None

@@ -34,9 +34,10 @@ from typing import Any
 
 log = logging.getLogger("planetscope.jobs")
 
-#: the queue of each job kind; diagnoses run first (higher procrastinate priority), then simulations, then builds
-QUEUE_OF = {"diagnosis": "diagnosis", "simulation": "simulation", "template": "template"}
-PRIORITY_OF = {"diagnosis": 20, "simulation": 10, "template": 0}
+#: the queue of each job kind; diagnoses run first (higher procrastinate priority), then simulations, then builds,
+#: then re-analyses (on the builds' queue: the workers' background slots)
+QUEUE_OF = {"diagnosis": "diagnosis", "simulation": "simulation", "template": "template", "reanalysis": "template"}
+PRIORITY_OF = {"diagnosis": 20, "simulation": 10, "template": 0, "reanalysis": -10}
 TASK_NAME = "planetscope.run_job"
 CHANNEL = "planetscope_jobs"
 

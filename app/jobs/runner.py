@@ -74,6 +74,7 @@ class JobRunner:
             JobKind.DIAGNOSIS: self.workers,
             JobKind.TEMPLATE: self.background_slots,
             JobKind.SIMULATION: self.background_slots,
+            JobKind.REANALYSIS: self.background_slots,
         }
         #: heartbeats: every lease / 6, at most every 2 s (so that a cancel from another node stops the work here
         #: within about 2 s)
@@ -288,6 +289,7 @@ class JobRunner:
             JobKind.DIAGNOSIS: self._run_diagnosis,
             JobKind.TEMPLATE: self._run_template,
             JobKind.SIMULATION: self._run_simulation,
+            JobKind.REANALYSIS: self._run_diagnosis,
         }
         try:
             handler = handlers.get(claim.kind)

@@ -19,6 +19,8 @@ class JobKind(enum.StrEnum):
     DIAGNOSIS = "diagnosis"
     TEMPLATE = "template"
     SIMULATION = "simulation"
+    #: a stored diagnosis run again under the current model (planetscope reanalyze): after every other kind
+    REANALYSIS = "reanalysis"
 
 
 ACTIVE = (JobStatus.QUEUED, JobStatus.RUNNING)
@@ -26,7 +28,7 @@ TERMINAL = (JobStatus.DONE, JobStatus.FAILED, JobStatus.CANCELLED)
 
 #: Work reaches the pool lowest number first: diagnoses and spectra, then reference simulations, then
 #: template simulations, so that a cold bank being built never holds up the warm diagnoses behind it.
-PRIORITY = {JobKind.DIAGNOSIS: 0, "spectrum": 0, JobKind.SIMULATION: 1, JobKind.TEMPLATE: 2}
+PRIORITY = {JobKind.DIAGNOSIS: 0, "spectrum": 0, JobKind.SIMULATION: 1, JobKind.TEMPLATE: 2, JobKind.REANALYSIS: 3}
 
 #: A job whose run kills a worker process this many times fails instead of being queued again.
 MAX_ATTEMPTS = 3

@@ -253,12 +253,25 @@ class JobStore:
     def diagnosis_done(
         self, claim: Claim, diagnosis_id: str, result: dict[str, Any], template_set_id: str
     ) -> list[str]:
+        """Record a diagnosis's outcome (fenced by the claim's attempt). A re-analysis keeps the outcome it
+        replaces in the row's ``history`` (its template set, state, degree and result)."""
         severity = result["severity"]
         with self.sessions() as session:
             job = self._held(session, claim)
             if job is None:  # cancelled meanwhile, or another attempt holds it
                 return []
             row = session.get(DiagnosisRow, diagnosis_id)
+            if claim.kind == JobKind.REANALYSIS and row.result is not None:
+                bank = session.get(TemplateSetRow, row.template_set_id) if row.template_set_id else None
+                previous = {
+                    "replaced_at": utcnow().isoformat().replace("+00:00", "Z"),
+                    "template_set_id": row.template_set_id,
+                    "model_version": bank.model_version if bank is not None else None,
+                    "state": row.state,
+                    "degree_percent": row.degree_percent,
+                    "result": row.result,
+                }
+                row.history = [*(row.history or []), previous]
             meta = dict(row.request_metadata)
             meta["speed_rpm_used"] = result["operating_point"]["speed_rpm"]
             row.request_metadata = meta
@@ -274,12 +287,14 @@ class JobStore:
         return [claim.id]
 
     def diagnosis_failed(self, claim: Claim, diagnosis_id: str, error: dict[str, Any]) -> list[str]:
+        """Fail a diagnosis job and its diagnosis; a failed re-analysis fails its job only, the diagnosis keeps
+        the outcome it had."""
         with self.sessions() as session:
             job = self._held(session, claim)
             if job is None:
                 return []
             row = session.get(DiagnosisRow, diagnosis_id)
-            if row is not None:
+            if row is not None and claim.kind != JobKind.REANALYSIS:
                 row.status, row.error = "failed", error
             job.status, job.error, job.finished_at = JobStatus.FAILED, error, utcnow()
             session.commit()

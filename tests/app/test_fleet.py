@@ -70,3 +70,48 @@ def test_cli_envelope(tmp_path):
     assert bad.returncode != 0 and "--envelope" in bad.stderr
     both = subprocess.run([*run, "--envelope", "12:2000", "--speed-rpm", "12"], env=env, capture_output=True, text=True)
     assert both.returncode != 0 and "--speed-rpm" in both.stderr
+
+
+@pytest.mark.slow  # a service with its pool and two diagnoses (about 20 s)
+def test_reanalyze_replaces_outdated_diagnoses_and_keeps_history(make_service, record_bytes):
+    """A diagnosis matched with templates of an older model version is re-run by `reanalyze` (the service's
+    own workers run the job): the new outcome comes from the current bank, the old one is in its history;
+    a current diagnosis is left alone, and a second run selects nothing."""
+    import datetime as dt
+
+    from sqlalchemy import select
+
+    from app.db import DiagnosisRow, TemplateSetRow
+    from app.fleet import queue_reanalysis
+    from tests.support.service import poll_job, post_record
+
+    with make_service(sync_budget_s=60) as client:
+        old = post_record(client, record_bytes["npy_loose"], asset_id="WTG-OLD").json()
+        current = post_record(client, record_bytes["npy_loose"], asset_id="WTG-NEW").json()
+        assert old["status"] == current["status"] == "done"
+        sessions = client.app.state.writer
+        with sessions() as session:  # as if the first had been diagnosed under a previous model
+            bank = session.get(TemplateSetRow, old["severity"]["template_set_id"])
+            session.add(
+                TemplateSetRow(
+                    **{c.name: getattr(bank, c.name) for c in TemplateSetRow.__table__.columns}
+                    | {"id": "old-bank", "model_version": "0.0-old"}
+                )
+            )
+            session.get(DiagnosisRow, old["id"]).template_set_id = "old-bank"
+            session.commit()
+        queued = queue_reanalysis(sessions, since=dt.datetime(2000, 1, 1, tzinfo=dt.UTC), chunk=1)
+        assert (queued["selected"], queued["queued"]) == (1, 1)
+        client.app.state.runner.wake()
+        job = poll_job(client, queued["jobs"][0], timeout_s=60)
+        assert job["kind"] == "reanalysis" and job["status"] == "done", job
+        again = client.get(f"/v1/diagnoses/{old['id']}").json()
+        assert again["severity"]["template_set_id"] == bank.id
+        assert again["severity"]["state"] == old["severity"]["state"]
+        (entry,) = again["history"]
+        assert entry["template_set_id"] == "old-bank" and entry["model_version"] == "0.0-old"
+        assert entry["state"] == old["severity"]["state"]
+        assert client.get(f"/v1/diagnoses/{current['id']}").json()["history"] == []
+        assert queue_reanalysis(sessions)["selected"] == 0
+        with sessions() as session:
+            assert session.scalars(select(DiagnosisRow.status)).all() == ["done", "done"]
