@@ -507,7 +507,7 @@ def _cmd_worker(args: argparse.Namespace) -> int:
         return 2
     if not config.sqlalchemy_url.startswith("postgresql"):
         print(
-            "error: PLANETSCOPE_QUEUE=procrastinate needs PLANETSCOPE_DATABASE_URL=postgresql+psycopg://...",
+            "error: PLANETSCOPE_QUEUE=procrastinate needs PostgreSQL: PLANETSCOPE_DATABASE_URL=postgresql+psycopg://...",
             file=sys.stderr,
         )
         return 2

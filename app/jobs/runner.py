@@ -79,6 +79,9 @@ class JobRunner:
         #: heartbeats: every lease / 6, at most every 2 s (so that a cancel from another node stops the work here
         #: within about 2 s)
         self.heartbeat_s = min(settings.lease_s / 6.0, 2.0)
+        #: SQLite is one node by construction: no other process can hold a lease, end a job or cancel one, so
+        #: the single-machine default neither beats nor polls (each would take the writers' lock)
+        self.shared = not settings.sqlalchemy_url.startswith("sqlite")
         self._claims: dict[str, Claim] = {}
         self._heartbeat: asyncio.Task | None = None
         self._wakeup = asyncio.Event()
@@ -114,7 +117,8 @@ class JobRunner:
         self.pool.start()
         self._loop = asyncio.get_running_loop()
         self._dispatcher = asyncio.create_task(self._dispatch_loop(), name="job-dispatcher")
-        self._heartbeat = asyncio.create_task(self._heartbeat_loop(), name="job-heartbeat")
+        if self.shared:
+            self._heartbeat = asyncio.create_task(self._heartbeat_loop(), name="job-heartbeat")
 
     async def stop(self) -> None:
         """Stop dispatching, put this node's running jobs back in the queue, stop the workers."""
@@ -166,17 +170,18 @@ class JobRunner:
         if await asyncio.to_thread(self.store.status, job_id) in TERMINAL:
             return True
         # woken at once by a job this process ends; a job ended by another node is seen by re-reading its row
-        # every PLANETSCOPE_JOB_POLL_S
+        # every PLANETSCOPE_JOB_POLL_S (on SQLite, one node, the event alone)
+        poll = self.settings.job_poll_s if self.shared else timeout
         deadline = time.monotonic() + timeout
         while True:
             remaining = deadline - time.monotonic()
             try:
-                await asyncio.wait_for(event.wait(), max(0.0, min(self.settings.job_poll_s, remaining)))
+                await asyncio.wait_for(event.wait(), max(0.0, min(poll, remaining)))
                 return True
             except TimeoutError:
                 if await asyncio.to_thread(self.store.status, job_id) in TERMINAL:
                     return True
-                if remaining <= self.settings.job_poll_s:
+                if remaining <= poll:
                     return False
 
     def _notify(self, job_ids: list[str]) -> None:

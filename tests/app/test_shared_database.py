@@ -371,3 +371,20 @@ def test_two_api_nodes_share_a_key_rate(tmp_path, fresh_postgres_url):
         assert codes == [200, 200, 200, 429, 429]
         refused = b.get("/v1/assets")
         assert refused.status_code == 429 and int(refused.headers["Retry-After"]) >= 1
+
+
+def test_worker_needs_the_procrastinate_queue_and_postgresql(tmp_path):
+    """`planetscope worker` refuses to start without PLANETSCOPE_QUEUE=procrastinate, or on SQLite."""
+    base = {"PLANETSCOPE_DATA_DIR": str(tmp_path), "PATH": "/usr/bin:/bin", "PYTHONPATH": str(PROJECT_ROOT)}
+    for extra, says in (({}, "PLANETSCOPE_QUEUE"), ({"PLANETSCOPE_QUEUE": "procrastinate"}, "PostgreSQL")):
+        done = subprocess.run(
+            [sys.executable, "-m", "app.cli", "worker"], env={**base, **extra}, capture_output=True, text=True
+        )
+        assert done.returncode == 2 and says in done.stderr, done.stderr
+    bad = subprocess.run(
+        [sys.executable, "-m", "app.cli", "worker"],
+        env={**base, "PLANETSCOPE_QUEUE": "kafka"},
+        capture_output=True,
+        text=True,
+    )
+    assert bad.returncode != 0 and "PLANETSCOPE_QUEUE" in bad.stderr, bad.stderr
