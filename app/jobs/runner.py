@@ -341,7 +341,8 @@ class JobRunner:
             await self._fail(claim, {"title": "diagnosis missing", "detail": diagnosis_id})
             return
         sha, meta, context = found
-        outcome = await self.pool.submit(JobKind.DIAGNOSIS, tasks.run_diagnosis, sha, meta, context)
+        # a re-analysis reaches the pool behind every other kind and never takes a reserved diagnosis slot
+        outcome = await self.pool.submit(claim.kind, tasks.run_diagnosis, sha, meta, context)
         if outcome["status"] == "done":
             self.metrics.template_cache.labels(result="hit").inc()
             self._notify(
