@@ -4,7 +4,8 @@ Subcommands: ``simulate`` (a reference record from the embedded joint model),
 ``analyze`` (spectra, envelope and the planetary line features of a record),
 ``diagnose`` (the looseness severity of a record against simulated templates),
 ``templates build`` (a template bank ahead of time), ``serve`` (the HTTP
-service), ``baseline set|show|clear`` (an asset's own healthy baseline, in the
+service), ``worker`` (jobs from the shared queue), ``reanalyze`` (stored records under the current
+model), ``baseline set|show|clear`` (an asset's own healthy baseline, in the
 service's database), ``keys create|list|revoke`` (the service's API keys, in
 ``PLANETSCOPE_API_KEYS_FILE``).
 """
@@ -214,10 +215,12 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def template_cache() -> Any:
-    """The template cache of ``PLANETSCOPE_DATA_DIR`` (default ``./data``), the service's own."""
-    from model.diagnosis.templates import TemplateCache
+    """The service's own template cache: ``PLANETSCOPE_DATA_DIR/templates`` (default ``./data``), or the blob
+    store of ``PLANETSCOPE_BLOB_URL``."""
+    from app.blobs import blob_store
+    from app.blobs import template_cache as cache_over
 
-    return TemplateCache(settings().templates_dir)
+    return cache_over(blob_store(settings()))
 
 
 class _ProgressBar:
@@ -285,12 +288,88 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
     return 0
 
 
+def _follow(sessions: Any, job_ids: list[str], what: str) -> int:
+    """Print the progress of ``job_ids`` every 5 s until each has ended; 0 when all are done."""
+    import time
+
+    from app.fleet import job_progress
+
+    while True:
+        counts = job_progress(sessions, job_ids)
+        ended = sum(counts.get(s, 0) for s in ("done", "failed", "cancelled"))
+        print(
+            f"{what}: {counts.get('done', 0)} done, {counts.get('running', 0)} running, "
+            f"{counts.get('queued', 0)} queued, {ended - counts.get('done', 0)} failed, of {len(job_ids)}",
+            file=sys.stderr,
+            flush=True,
+        )
+        if ended == len(job_ids):
+            return 0 if counts.get("done", 0) == ended else 1
+        time.sleep(5.0)
+
+
+def _cmd_reanalyze(args: argparse.Namespace) -> int:
+    """``planetscope reanalyze``: queue re-analyses of stored diagnoses under the current model (app/fleet.py)."""
+    import datetime as dt
+
+    from app.db import WriteSessions
+    from app.fleet import queue_reanalysis
+    from model.errors import InputError
+
+    since = None
+    if args.since is not None:
+        try:
+            since = dt.datetime.fromisoformat(args.since.replace("Z", "+00:00"))
+        except ValueError:
+            raise InputError("--since", f"an ISO 8601 time such as 2026-01-01T00:00:00Z, not {args.since!r}") from None
+        if since.tzinfo is None:
+            raise InputError("--since", "give the zone, e.g. 2026-01-01T00:00:00Z")
+    _, engine = _database()
+    sessions = WriteSessions(engine)
+    try:
+        queued = queue_reanalysis(sessions, asset_id=args.asset, since=since, everything=args.all, chunk=args.chunk)
+        print(json.dumps({"selected": queued["selected"], "queued": queued["queued"]}))
+        if args.wait and queued["jobs"]:
+            return _follow(sessions, queued["jobs"], "re-analyses")
+    finally:
+        engine.dispose()
+    return 0
+
+
+def _cmd_templates_envelope(args: argparse.Namespace, gearbox: Any) -> int:
+    """``templates build --envelope``: queue the banks of a power curve as template jobs (app/fleet.py)."""
+    from app.db import WriteSessions
+    from app.fleet import parse_curve, queue_envelope
+    from model.diagnosis.templates import DEFAULT_DEGREES
+    from model.errors import InputError
+
+    try:
+        curve = parse_curve(args.envelope)
+    except ValueError as exc:
+        raise InputError("--envelope", str(exc)) from None
+    _, engine = _database()
+    sessions = WriteSessions(engine)
+    try:
+        queued = queue_envelope(sessions, gearbox, curve, args.fs_hz, args.degrees_percent or DEFAULT_DEGREES)
+        print(json.dumps({k: v for k, v in queued.items() if k != "jobs"} | {"jobs": len(queued["jobs"])}))
+        if args.wait and queued["jobs"]:
+            return _follow(sessions, queued["jobs"], "banks")
+    finally:
+        engine.dispose()
+    return 0
+
+
 def _cmd_templates_build(args: argparse.Namespace) -> int:
     from model.diagnosis.chain import template_duration
     from model.diagnosis.templates import DEFAULT_DEGREES, build_bank
+    from model.errors import InputError
     from model.physics.parameters import resolve_gearbox
 
     gearbox = resolve_gearbox(_load_gearbox(args.gearbox))
+    if (args.envelope is None) == (args.speed_rpm is None):
+        raise InputError("--speed-rpm", "give either --speed-rpm (one bank) or --envelope (a power curve)")
+    if args.envelope is not None:
+        return _cmd_templates_envelope(args, gearbox)
     duration = args.duration_s if args.duration_s is not None else template_duration(args.speed_rpm)
     with _ProgressBar("templates") as bar:
         bank = build_bank(
@@ -414,6 +493,29 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         http=guarded_protocol(config.header_timeout_s, config.max_connections),
         timeout_keep_alive=5,
     )
+    return 0
+
+
+def _cmd_worker(args: argparse.Namespace) -> int:
+    """``planetscope worker``: run the jobs the procrastinate queue delivers, on this node's worker pool."""
+    import asyncio
+
+    from app import logs
+
+    config = settings()
+    if config.queue != "procrastinate":
+        print("error: `planetscope worker` needs PLANETSCOPE_QUEUE=procrastinate (and PostgreSQL)", file=sys.stderr)
+        return 2
+    if not config.sqlalchemy_url.startswith("postgresql"):
+        print(
+            "error: PLANETSCOPE_QUEUE=procrastinate needs PostgreSQL: PLANETSCOPE_DATABASE_URL=postgresql+psycopg://...",
+            file=sys.stderr,
+        )
+        return 2
+    logs.configure(config.log_level)
+    from app.jobs.worker import run_worker
+
+    asyncio.run(run_worker(config))
     return 0
 
 
@@ -579,7 +681,16 @@ def build_parser() -> argparse.ArgumentParser:
     tpl = sub.add_parser("templates", help="template banks")
     tsub = tpl.add_subparsers(dest="templates_command", required=True)
     build = tsub.add_parser("build", help="build (or find) the template bank of an operating point")
-    build.add_argument("--speed-rpm", type=float, required=True, help="carrier speed [rpm]")
+    build.add_argument("--speed-rpm", type=float, default=None, help="carrier speed [rpm] (one bank, built here)")
+    build.add_argument(
+        "--envelope",
+        nargs="+",
+        metavar="RPM:KW",
+        default=None,
+        help="instead of one bank: a power curve of speed [rpm] : power [kW] pairs; queues the jobs of every "
+        "bank a record on it can need, for the service's workers (serve's pool, or every planetscope worker)",
+    )
+    build.add_argument("--wait", action="store_true", help="with --envelope: follow the jobs until every bank is built")
     build.add_argument("--power-kw", type=float, default=None, help="transmitted power [kW] (default: rated)")
     build.add_argument("--fs-hz", type=float, default=5120.0, help="sampling rate [Hz] (default 5120)")
     build.add_argument(
@@ -610,6 +721,28 @@ def build_parser() -> argparse.ArgumentParser:
         help="on SIGTERM, how long in-flight requests may finish [s] (default 30)",
     )
     serve.set_defaults(func=_cmd_serve)
+    worker = sub.add_parser(
+        "worker",
+        help="run jobs from the shared queue (PLANETSCOPE_QUEUE=procrastinate)",
+        description="Run the diagnoses, simulations and template builds that the API nodes queue, on "
+        "PLANETSCOPE_WORKERS local worker processes, until SIGTERM or Ctrl-C. Needs PLANETSCOPE_QUEUE="
+        "procrastinate, PLANETSCOPE_DATABASE_URL (PostgreSQL) and, for several machines, "
+        "PLANETSCOPE_BLOB_URL=s3://bucket/prefix.",
+    )
+    worker.set_defaults(func=_cmd_worker)
+    re = sub.add_parser(
+        "reanalyze",
+        help="re-run stored diagnoses under the current model (jobs for the service's workers)",
+        description="Queue a re-analysis of each done diagnosis whose templates came from another model or "
+        "analysis version (--all: every one), for the workers of the service's database; the new outcome "
+        "replaces the diagnosis's and the old one is kept in its history.",
+    )
+    re.add_argument("--asset", default=None, help="only this asset's diagnoses")
+    re.add_argument("--since", default=None, help="only records measured at or after this time (ISO 8601, UTC)")
+    re.add_argument("--all", action="store_true", help="every done diagnosis, whatever its model version")
+    re.add_argument("--chunk", type=int, default=500, help="jobs queued per transaction (default 500)")
+    re.add_argument("--wait", action="store_true", help="follow the jobs until every one has ended")
+    re.set_defaults(func=_cmd_reanalyze)
     base = sub.add_parser(
         "baseline",
         help="an asset's own healthy baseline in the service's database",

@@ -16,7 +16,7 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import func, select, update
+from sqlalchemy import and_, func, or_, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -68,23 +68,85 @@ class JobStore:
             )
 
     # ------------------------------------------------------------ claiming
-    def requeue_running(self) -> int:
-        """Queue again every job left running (the process that ran them is gone); how many."""
+    def requeue_running(self, node: str | None = None) -> int:
+        """Queue again jobs left running; how many.
+
+        ``node`` None: every running job (one node on SQLite: the process that ran them is gone). With a node:
+        only the jobs that node's attempts hold, and not the diagnoses that wait on a build (they are woken by
+        the build's end, whichever node runs it), so that a node stopping or restarting never takes back the
+        jobs other nodes are running.
+        """
+        query = update(JobRow).where(JobRow.status == JobStatus.RUNNING)
+        if node is not None:
+            query = query.where(JobRow.node_id == node, JobRow.depends_on.is_(None))
         with self.sessions() as session:
             count = session.execute(
-                update(JobRow)
-                .where(JobRow.status == JobStatus.RUNNING)
-                .values(status=JobStatus.QUEUED, depends_on=None, started_at=None)
+                query.values(status=JobStatus.QUEUED, depends_on=None, started_at=None, node_id=None, heartbeat_at=None)
             ).rowcount
             session.commit()
         return count or 0
 
-    def claim(self, limit: int, room: dict[str, int] | None = None) -> tuple[list[Claim], list[str]]:
+    def heartbeat(self, node: str, claims: list[Claim]) -> list[str]:
+        """Renew the lease of each claim this node's attempts still hold; the ids of those no longer held (run by
+        another attempt after this node's lease ran out, cancelled, or finished): their work should stop."""
+        lost = []
+        now = utcnow()
+        with self.sessions() as session:
+            for claim in claims:
+                held = session.execute(
+                    update(JobRow)
+                    .where(
+                        JobRow.id == claim.id,
+                        JobRow.status == JobStatus.RUNNING,
+                        JobRow.attempts == claim.attempts,
+                        JobRow.node_id == node,
+                    )
+                    .values(heartbeat_at=now)
+                    .execution_options(synchronize_session=False)
+                ).rowcount
+                if not held:
+                    lost.append(claim.id)
+            session.commit()
+        return lost
+
+    def reclaim_expired(self, lease_s: float) -> int:
+        """Queue again the running jobs whose node's heartbeat is older than ``lease_s`` [s] (a dead, hung or
+        partitioned node); how many. A diagnosis that waits on a build holds no worker and is left waiting."""
+        cutoff = utcnow() - dt.timedelta(seconds=lease_s)
+        with self.sessions() as session:
+            count = session.execute(
+                update(JobRow)
+                .where(
+                    JobRow.status == JobStatus.RUNNING,
+                    JobRow.depends_on.is_(None),
+                    or_(
+                        JobRow.heartbeat_at < cutoff,
+                        and_(
+                            JobRow.heartbeat_at.is_(None), or_(JobRow.started_at.is_(None), JobRow.started_at < cutoff)
+                        ),
+                    ),
+                )
+                .values(status=JobStatus.QUEUED, started_at=None, node_id=None, heartbeat_at=None)
+                .execution_options(synchronize_session=False)
+            ).rowcount
+            session.commit()
+        return count or 0
+
+    def claim(
+        self,
+        limit: int,
+        room: dict[str, int] | None = None,
+        node: str | None = None,
+        background: int | None = None,
+    ) -> tuple[list[Claim], list[str]]:
         """Mark up to ``limit`` queued jobs running (diagnoses first, oldest first), at most ``room[kind]`` of
-        each kind: the claims, and the ids of jobs that failed instead because they were interrupted too often.
+        each kind and at most ``background`` simulations and builds together: the claims, and the ids of jobs
+        that failed instead because they were interrupted too often. The claims are this ``node``'s, their
+        heartbeat starts now.
 
         Each kind is read by its own query, so a backlog of one kind (30 queued builds) never hides the
-        queued jobs of another from the claim."""
+        queued jobs of another from the claim. On PostgreSQL the candidate rows are locked with SKIP LOCKED, so
+        nodes claiming at once take different jobs instead of queueing on each other's rows."""
         claimed: list[Claim] = []
         failed: list[str] = []
         room = room if room is not None else {kind: limit for kind in JobKind}
@@ -98,9 +160,17 @@ class JobStore:
                         .where(JobRow.status == JobStatus.QUEUED, JobRow.kind == kind)
                         .order_by(JobRow.created_at)
                         .limit(take)
+                        .with_for_update(skip_locked=True)
                     ).all()
-            rows = sorted(rows, key=lambda r: (PRIORITY.get(r.kind, 9), r.created_at))[:limit]
+            rows = sorted(rows, key=lambda r: (PRIORITY.get(r.kind, 9), r.created_at))
+            chosen, others = [], 0
             for row in rows:
+                if row.kind != JobKind.DIAGNOSIS:
+                    if background is not None and others >= background:
+                        continue
+                    others += 1
+                chosen.append(row)
+            for row in chosen[:limit]:
                 if row.attempts >= MAX_INTERRUPTIONS:
                     # a job that was running each time the service died, again and again: stop trying
                     error = {
@@ -112,16 +182,43 @@ class JobStore:
                     failed.append(row.id)
                     continue
                 attempt = row.attempts + 1
+                now = utcnow()
                 done = session.execute(
                     update(JobRow)
                     .where(JobRow.id == row.id, JobRow.status == JobStatus.QUEUED, JobRow.attempts == row.attempts)
-                    .values(status=JobStatus.RUNNING, started_at=utcnow(), attempts=attempt)
+                    .values(status=JobStatus.RUNNING, started_at=now, attempts=attempt, node_id=node, heartbeat_at=now)
                     .execution_options(synchronize_session=False)
                 ).rowcount
                 if done:
                     claimed.append(Claim(row.id, row.kind, row.params, row.owner, row.asset_id, attempt))
             session.commit()
         return claimed, failed
+
+    def claim_id(self, job_id: str, node: str) -> tuple[Claim | None, list[str]]:
+        """Claim the job ``job_id`` for ``node`` if it is queued (a delivery of the procrastinate queue): the claim
+        (None when the row is not queued: already run, running elsewhere, cancelled), and the ids of jobs that
+        failed instead because they were interrupted too often."""
+        with self.sessions() as session:
+            row = session.scalars(
+                select(JobRow).where(JobRow.id == job_id).with_for_update(skip_locked=True)
+            ).one_or_none()
+            if row is None or row.status != JobStatus.QUEUED:
+                return None, []
+            if row.attempts >= MAX_INTERRUPTIONS:
+                error = {
+                    "title": "interrupted too often",
+                    "detail": f"the job was interrupted {row.attempts} times; it is not tried again",
+                }
+                row.status, row.error, row.finished_at = JobStatus.FAILED, error, utcnow()
+                fail_subject(session, row, error)
+                session.commit()
+                return None, [row.id]
+            now = utcnow()
+            row.status, row.started_at, row.attempts = JobStatus.RUNNING, now, row.attempts + 1
+            row.node_id, row.heartbeat_at = node, now
+            claim = Claim(row.id, row.kind, row.params, row.owner, row.asset_id, row.attempts)
+            session.commit()
+        return claim, []
 
     def _held(self, session: Session, claim: Claim, lock: bool = False) -> JobRow | None:
         """The job row if ``claim`` still holds it (running, same attempt), else None."""
@@ -148,7 +245,7 @@ class JobStore:
             session.execute(
                 update(JobRow)
                 .where(JobRow.id == claim.id, JobRow.status == JobStatus.RUNNING, JobRow.attempts == claim.attempts)
-                .values(status=JobStatus.QUEUED, depends_on=None)
+                .values(status=JobStatus.QUEUED, depends_on=None, node_id=None, heartbeat_at=None)
             )
             session.commit()
 
@@ -156,12 +253,25 @@ class JobStore:
     def diagnosis_done(
         self, claim: Claim, diagnosis_id: str, result: dict[str, Any], template_set_id: str
     ) -> list[str]:
+        """Record a diagnosis's outcome (fenced by the claim's attempt). A re-analysis keeps the outcome it
+        replaces in the row's ``history`` (its template set, state, degree and result)."""
         severity = result["severity"]
         with self.sessions() as session:
             job = self._held(session, claim)
             if job is None:  # cancelled meanwhile, or another attempt holds it
                 return []
             row = session.get(DiagnosisRow, diagnosis_id)
+            if claim.kind == JobKind.REANALYSIS and row.result is not None:
+                bank = session.get(TemplateSetRow, row.template_set_id) if row.template_set_id else None
+                previous = {
+                    "replaced_at": utcnow().isoformat().replace("+00:00", "Z"),
+                    "template_set_id": row.template_set_id,
+                    "model_version": bank.model_version if bank is not None else None,
+                    "state": row.state,
+                    "degree_percent": row.degree_percent,
+                    "result": row.result,
+                }
+                row.history = [*(row.history or []), previous]
             meta = dict(row.request_metadata)
             meta["speed_rpm_used"] = result["operating_point"]["speed_rpm"]
             row.request_metadata = meta
@@ -177,12 +287,14 @@ class JobStore:
         return [claim.id]
 
     def diagnosis_failed(self, claim: Claim, diagnosis_id: str, error: dict[str, Any]) -> list[str]:
+        """Fail a diagnosis job and its diagnosis; a failed re-analysis fails its job only, the diagnosis keeps
+        the outcome it had."""
         with self.sessions() as session:
             job = self._held(session, claim)
             if job is None:
                 return []
             row = session.get(DiagnosisRow, diagnosis_id)
-            if row is not None:
+            if row is not None and claim.kind != JobKind.REANALYSIS:
                 row.status, row.error = "failed", error
             job.status, job.error, job.finished_at = JobStatus.FAILED, error, utcnow()
             session.commit()
@@ -271,11 +383,14 @@ class JobStore:
             session.commit()
         return [claim.id]
 
-    def fail(self, job_id: str, error: dict[str, Any]) -> list[str]:
-        """Fail an active job, its subject and the diagnoses waiting on it."""
+    def fail(self, job_id: str, error: dict[str, Any], attempts: int | None = None) -> list[str]:
+        """Fail an active job, its subject and the diagnoses waiting on it; with ``attempts``, only while that
+        attempt still runs it (an attempt whose lease ran out must not fail its successor's run)."""
         with self.sessions() as session:
-            job = session.get(JobRow, job_id)
+            job = session.scalars(select(JobRow).where(JobRow.id == job_id).with_for_update()).one_or_none()
             if job is None or job.status not in ACTIVE:
+                return []
+            if attempts is not None and (job.status != JobStatus.RUNNING or job.attempts != attempts):
                 return []
             job.status, job.error, job.finished_at = JobStatus.FAILED, error, utcnow()
             fail_subject(session, job, error)
@@ -326,8 +441,21 @@ def new_template_job(
         result_url=f"/v1/templates/{key}",
         attempts=0,
     )
-    session.add(job)
-    session.flush()
+    if session.get_bind().dialect.name == "sqlite":
+        # one writer at a time (WriteSessions, SQLite's own lock): the caller's check-then-insert cannot race
+        session.add(job)
+        session.flush()
+        return job
+    try:
+        # the partial unique index uq_jobs_active_template refuses a second active build of one bank: another
+        # node inserted it between our check and this insert, so its job is the one to wait on
+        with session.begin_nested():
+            session.add(job)
+    except IntegrityError:
+        existing = active_template_job(session, key)
+        if existing is None:
+            raise
+        return existing
     return job
 
 
@@ -412,18 +540,24 @@ def index_bank(sessions: Sessions, bank: Any) -> None:
             session.rollback()
 
 
-def reindex_cache(sessions: Sessions, templates_dir: Any) -> int:
-    """Index the bank files already in the cache folder (once, at start-up: e.g. banks built by the CLI)."""
+def reindex_cache(sessions: Sessions, cache: Any) -> int:
+    """Index the banks already in the cache (once, at start-up: e.g. banks built by the CLI). ``cache`` is a
+    template cache (:func:`app.blobs.template_cache`) or, as before, the folder of one."""
     from model.diagnosis.templates import TemplateCache
 
-    cache = TemplateCache(templates_dir)
+    if not hasattr(cache, "load"):
+        cache = TemplateCache(cache)
     with sessions() as session:
         known = set(session.scalars(select(TemplateSetRow.id)).all())
+    if hasattr(cache, "keys"):
+        keys = cache.keys()
+    else:
+        keys = [path.stem for path in sorted(cache.root.glob("*.json"))] if cache.root.is_dir() else []
     added = 0
-    for path in sorted(cache.root.glob("*.json")) if cache.root.is_dir() else []:
-        if path.stem in known:
+    for key in keys:
+        if key in known:
             continue
-        bank = cache.load(path.stem)
+        bank = cache.load(key)
         if bank is not None:
             index_bank(sessions, bank)
             added += 1
