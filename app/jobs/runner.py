@@ -32,6 +32,9 @@ from model.errors import InputError
 
 log = logging.getLogger("planetscope.jobs")
 
+#: on a shared database, diagnoses a node claims per worker process: the one it runs and the next
+PIPELINE = 2
+
 
 class JobRunner:
     """Claims queued jobs, runs them on the pool, records their outcome, wakes whoever waits on them."""
@@ -64,24 +67,38 @@ class JobRunner:
         self.workers = self.pool.workers
         #: this node's name in the rows its attempts hold (PLANETSCOPE_NODE_ID, else host, pid and a random tag)
         self.node = settings.node_id or f"{socket.gethostname()[:40]}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
-        #: claim only what this node's workers can run: several nodes share one queue, and a job claimed here
-        #: but waiting for a worker is one another node's idle worker cannot take. Diagnoses up to one per
-        #: worker; simulations and builds together up to the workers not reserved for diagnoses, so a warm
-        #: diagnosis queued behind 30 builds is still claimed at once (each build holds its claim until done)
-        self.background_slots = max(1, self.workers - settings.reserved_diagnosis_workers)
-        self.max_inflight = self.workers + self.background_slots
-        self.max_inflight_by_kind = {
-            JobKind.DIAGNOSIS: self.workers,
-            JobKind.TEMPLATE: self.background_slots,
-            JobKind.SIMULATION: self.background_slots,
-            JobKind.REANALYSIS: self.background_slots,
-        }
-        #: heartbeats: every lease / 6, at most every 2 s (so that a cancel from another node stops the work here
-        #: within about 2 s)
-        self.heartbeat_s = min(settings.lease_s / 6.0, 2.0)
         #: SQLite is one node by construction: no other process can hold a lease, end a job or cancel one, so
         #: the single-machine default neither beats nor polls (each would take the writers' lock)
         self.shared = not settings.sqlalchemy_url.startswith("sqlite")
+        self.background_slots = max(1, self.workers - settings.reserved_diagnosis_workers)
+        if self.shared:
+            #: several nodes share the queue: claim only what this node's workers can run, since a job claimed
+            #: here but waiting for a worker is one another node's idle worker cannot take. Diagnoses: one
+            #: running and one next per worker (the next is claimed while the first computes, so the worker
+            #: does not wait for a claim's round trip between two diagnoses); simulations, builds and
+            #: re-analyses together up to the workers not reserved for diagnoses, so a warm diagnosis queued
+            #: behind 30 builds is still claimed at once (each build holds its claim until done)
+            self.max_inflight_by_kind = {
+                JobKind.DIAGNOSIS: PIPELINE * self.workers,
+                JobKind.TEMPLATE: self.background_slots,
+                JobKind.SIMULATION: self.background_slots,
+                JobKind.REANALYSIS: self.background_slots,
+            }
+            self.max_inflight = PIPELINE * self.workers + self.background_slots
+        else:
+            #: one node: nothing to take from another, so claims run ahead of the pool (they wait at its gate,
+            #: not for a SQLite write between two diagnoses); builds and simulations are still bounded so that
+            #: a backlog of them never takes every claim
+            self.max_inflight_by_kind = {
+                JobKind.DIAGNOSIS: 6 * self.workers,
+                JobKind.TEMPLATE: self.workers,
+                JobKind.SIMULATION: self.workers,
+                JobKind.REANALYSIS: self.background_slots,
+            }
+            self.max_inflight = 8 * self.workers
+        #: heartbeats: every lease / 6, at most every 2 s (so that a cancel from another node stops the work here
+        #: within about 2 s)
+        self.heartbeat_s = min(settings.lease_s / 6.0, 2.0)
         self._claims: dict[str, Claim] = {}
         self._heartbeat: asyncio.Task | None = None
         self._wakeup = asyncio.Event()
@@ -237,8 +254,10 @@ class JobRunner:
                 for kind in self._kinds.values():
                     running[kind] = running.get(kind, 0) + 1
                 room = {kind: cap - running.get(kind, 0) for kind, cap in self.max_inflight_by_kind.items()}
-                background = self.background_slots - sum(
-                    1 for kind in self._kinds.values() if kind != JobKind.DIAGNOSIS
+                background = (
+                    self.background_slots - sum(1 for kind in self._kinds.values() if kind != JobKind.DIAGNOSIS)
+                    if self.shared
+                    else None  # one node: each kind's own bound, as ever
                 )
                 claimed, failed = (
                     await asyncio.to_thread(self.store.claim, free, room, self.node, background)
@@ -327,6 +346,11 @@ class JobRunner:
                 claim, {"title": "internal error", "detail": f"{type(exc).__name__} in the {claim.kind} job"}
             )
         finally:
+            # out of the books before the dispatcher wakes: it counts these to size its next claim, and a done
+            # callback would run only after it (the slot would stay taken until its next 1 s round)
+            self._tasks.pop(claim.id, None)
+            self._kinds.pop(claim.id, None)
+            self._claims.pop(claim.id, None)
             self.wake()
 
     async def _fail(self, claim: Claim, error: dict[str, Any]) -> None:

@@ -2,7 +2,8 @@
 
 It migrates the database (under the advisory lock), starts a :class:`~app.jobs.runner.JobRunner` in the
 ``worker`` role (its local process pool, heartbeats, publishing) and two procrastinate workers in its event
-loop: one on the ``diagnosis`` queue with one slot per worker process, one on ``simulation`` and ``template``
+loop: one on the ``diagnosis`` queue with two slots per worker process (the diagnosis it runs and the next, so
+the worker does not wait for the queue's round trip between two), one on ``simulation`` and ``template``
 with the slots not reserved for diagnoses (PLANETSCOPE_RESERVED_DIAGNOSIS_WORKERS), so a backlog of builds
 never stands between a diagnosis and a worker. The numerical work runs in the pool's processes, never on the
 event loop, so heartbeats keep beating through a long build.
@@ -25,7 +26,7 @@ log = logging.getLogger("planetscope.worker")
 async def run_worker(settings: Settings) -> None:
     from app import db
     from app.jobs import queue as queue_module
-    from app.jobs.runner import JobRunner
+    from app.jobs.runner import PIPELINE, JobRunner
     from app.metrics import Metrics
 
     await asyncio.to_thread(db.migrate, settings.sqlalchemy_url)
@@ -50,7 +51,10 @@ async def run_worker(settings: Settings) -> None:
     consumers = [
         asyncio.create_task(
             app.run_worker_async(
-                queues=["diagnosis"], concurrency=runner.workers, name=f"{runner.node}-diagnosis", **common
+                queues=["diagnosis"],
+                concurrency=PIPELINE * runner.workers,
+                name=f"{runner.node}-diagnosis",
+                **common,
             ),
             name="procrastinate-diagnosis",
         ),

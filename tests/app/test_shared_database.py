@@ -18,7 +18,7 @@ import threading
 import time
 
 import pytest
-from sqlalchemy import select, update
+from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError
 
 from app.db import JobRow, SimulationRow, WriteSessions, make_engine, migrate, utcnow
@@ -144,8 +144,9 @@ def test_a_diagnosis_waiting_on_a_build_is_not_reclaimed(shared):
 
 def test_a_node_claims_only_what_its_workers_can_run(shared):
     """A claim takes at most the room per kind and at most ``background`` builds and simulations together;
-    the service's runner sizes those to its workers (not 8 x workers as before)."""
-    _, sessions, store = shared
+    on a shared database the runner sizes those to its workers (not 8 x workers as before: two diagnoses per
+    worker, the one it runs and the next); on SQLite, one node, it keeps its old bounds."""
+    url, sessions, store = shared
     for i in range(5):
         add_job(sessions, JobKind.TEMPLATE, dedup_key=f"bank-{i}")
         add_job(sessions, JobKind.SIMULATION)
@@ -162,9 +163,11 @@ def test_a_node_claims_only_what_its_workers_can_run(shared):
     from app.metrics import Metrics
     from app.settings import Settings
 
-    runner = JobRunner(Settings(workers=4, reserved_diagnosis_workers=1), sessions, Metrics())
-    assert runner.max_inflight_by_kind[JobKind.DIAGNOSIS] == 4
-    assert runner.background_slots == 3 and runner.max_inflight == 7
+    runner = JobRunner(Settings(workers=4, reserved_diagnosis_workers=1, database_url=url), sessions, Metrics())
+    assert runner.max_inflight_by_kind[JobKind.DIAGNOSIS] == 8
+    assert runner.background_slots == 3 and runner.max_inflight == 11
+    alone = JobRunner(Settings(workers=4, reserved_diagnosis_workers=1), sessions, Metrics())
+    assert alone.max_inflight_by_kind[JobKind.DIAGNOSIS] == 24 and alone.max_inflight == 32
 
 
 def test_one_active_template_job_per_bank_key(shared):
@@ -388,3 +391,49 @@ def test_worker_needs_the_procrastinate_queue_and_postgresql(tmp_path):
         text=True,
     )
     assert bad.returncode != 0 and "PLANETSCOPE_QUEUE" in bad.stderr, bad.stderr
+
+
+def test_the_dispatcher_claims_again_as_soon_as_a_job_ends(shared, tmp_path):
+    """With claims sized to the workers (a shared database: 4 diagnoses for 2 workers), a slot freed by a
+    finished job is claimed again at once, not at the dispatcher's next 1 s round: 12 short jobs end well
+    within a second."""
+    import asyncio
+
+    from app.jobs.runner import JobRunner
+    from app.metrics import Metrics
+    from app.settings import Settings
+
+    url, sessions, _ = shared
+    ids = [add_job(sessions, JobKind.DIAGNOSIS, params={"diagnosis_id": f"dg_{i}"}) for i in range(12)]
+
+    async def scenario() -> float:
+        runner = JobRunner(Settings(data_dir=tmp_path, workers=2, database_url=url), sessions, Metrics())
+        assert runner.max_inflight_by_kind[JobKind.DIAGNOSIS] == 4
+        runner.pool.start = lambda: None  # no worker processes: the jobs below do no numerical work
+
+        async def quick(claim) -> None:
+            await asyncio.sleep(0.01)
+            runner._notify(await asyncio.to_thread(runner.store.fail, claim.id, {"title": "stub"}, claim.attempts))
+
+        runner._run_diagnosis = quick
+        started = time.monotonic()
+        await runner.start()
+        try:
+            while time.monotonic() - started < 20:
+                with sessions() as session:
+                    left = session.scalar(
+                        select(func.count()).select_from(JobRow).where(JobRow.status != JobStatus.FAILED)
+                    )
+                if left == 0:
+                    return time.monotonic() - started
+                await asyncio.sleep(0.02)
+            return float("inf")
+        finally:
+            runner._stopping = True
+            for task in (runner._dispatcher, runner._heartbeat):
+                if task is not None:
+                    task.cancel()
+
+    elapsed = asyncio.run(scenario())
+    assert elapsed < 1.5, f"12 jobs on 2 workers took {elapsed:.1f} s"
+    assert len(ids) == 12
