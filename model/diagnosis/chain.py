@@ -203,13 +203,18 @@ def neighbour_grid_points(gearbox: Gearbox, speed_rpm: float, power_kw: float) -
     """The grid points (speed, power) around a record's point: the nearest and the one beyond it on each axis."""
     speed, power = normalise_operating_point(gearbox, speed_rpm, power_kw)
     rated_kw = gearbox.rated_power_w / 1e3
-    other_speed = speed * (1 + SPEED_REUSE_TOLERANCE) ** (1 if speed_rpm > speed else -1)
     step = POWER_REUSE_TOLERANCE * rated_kw
+    # the neighbours snapped like any record's point, so that they are the grid's points to the digit: one step
+    # from the rounded grid speed missed the grid's own rounding in 9 % of cases, and with it the bank's key
+    other_speed, _ = normalise_operating_point(
+        gearbox, speed * (1 + SPEED_REUSE_TOLERANCE) ** (1 if speed_rpm > speed else -1), power
+    )
     other_power = power + (step if power_kw > power else -step)
     points = [(speed, power), (other_speed, power)]
     if other_power > 0:
+        _, other_power = normalise_operating_point(gearbox, speed, other_power)
         points += [(speed, other_power), (other_speed, other_power)]
-    return [(float(f"{s:.6g}"), float(f"{p:.6g}")) for s, p in points]
+    return points
 
 
 def diagnose(

@@ -124,6 +124,21 @@ def test_banks_around_a_point_are_interpolated(bank_12rpm):
     assert (12.0, 2000.0) in points and (12.12, 2000.0) in points and (12.0, 1900.0) in points
 
 
+def test_the_neighbouring_grid_points_are_grid_points_to_the_digit():
+    """A neighbour one grid step from the rounded grid speed missed the grid's own rounding (10.7558 against
+    10.7559 rpm) for 9 % of speeds, so its bank's key was never found and the record used the nearest bank
+    alone. Every neighbour is now a point the grid itself gives, on both sides of the record."""
+    from model.diagnosis.chain import neighbour_grid_points
+
+    box = Gearbox()
+    for s in np.linspace(5.0, 16.0, 500):
+        for power in (130.0, 990.0, 1960.0, 2040.0):
+            points = neighbour_grid_points(box, float(s), power)
+            assert all(normalise_operating_point(box, sp, pw) == (sp, pw) for sp, pw in points), (s, points)
+            speeds = sorted({sp for sp, _ in points})
+            assert len(speeds) == 2 and speeds[0] < speeds[1], (s, points)
+
+
 @pytest.mark.slow
 def test_features_insensitive_within_the_reuse_tolerance():
     """Within half a grid step (0.5 % speed, 2.5 % of rated power) the fault/path line ratios move < 5 %.
