@@ -2,9 +2,10 @@
 
     python benchmarks/service.py [--count 60] [--concurrency 1 4 8] [--cold] [--cold-only] [--reserved N]
 
-Starts a real ``planetscope serve`` process on a free loopback port with a
-warm template bank (paper-2mw, 12 rpm, 2000 kW, 5120 Hz, built first into
-the benchmark's own data directory), then posts distinct 30 s, 5120 Hz
+Starts a real ``planetscope serve`` process on a free loopback port with
+warm template banks (paper-2mw, 12 rpm, 5120 Hz, the four powers a record
+posted without its power is matched at, built first into the benchmark's
+own data directory), then posts distinct 30 s, 5120 Hz
 ``f32le`` records (a 40 % loose simulation plus a different tiny offset per
 post, so each is new content) and reads the latency of each answer, at each
 concurrency. With ``--cold`` it also times the first post of an operating
