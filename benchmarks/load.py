@@ -3,12 +3,13 @@
     python benchmarks/load.py [--posts 200] [--concurrency 4 8 16] [--workers N] [--profile]
 
 Builds the warm template banks (paper-2mw, 12 rpm, 5120 Hz, 30 s, at the four
-powers a record without its power is matched at) into its own data directory, starts ``planetscope serve`` on a free loopback
-port (no keys, ``PLANETSCOPE_LOG_LEVEL=WARNING``, the default synchronous
-budget and worker count unless ``--workers``), warms each worker with a
-couple of posts, then for each concurrency C posts ``--posts`` distinct 30 s,
-5120 Hz f32le records (a 40 % loose simulation plus a different tiny offset
-each) from C concurrent httpx clients (asyncio) and times every answer.
+powers a record without its power is matched at) into its own data directory,
+starts ``planetscope serve`` on a free loopback port (no keys,
+``PLANETSCOPE_LOG_LEVEL=WARNING``, the default synchronous budget and worker
+count unless ``--workers``), warms each worker with a couple of posts, then
+for each concurrency C posts ``--posts`` distinct 30 s, 5120 Hz f32le records
+(a 40 % loose simulation plus a different tiny offset each) from C concurrent
+httpx clients (asyncio) and times every answer.
 Ten assets are measured at the same instants, so the listing afterwards also
 crosses pages inside runs of equal ``measured_at``.
 
