@@ -42,6 +42,20 @@ class Claim:
     attempts: int
 
 
+def _give_up_if_interrupted_too_often(session: Session, row: JobRow) -> bool:
+    """Fail a queued job that was running each time its node died, :data:`MAX_INTERRUPTIONS` times, instead of
+    claiming it again (in ``session``, not committed); whether it was."""
+    if row.attempts < MAX_INTERRUPTIONS:
+        return False
+    error = {
+        "title": "interrupted too often",
+        "detail": f"the job was interrupted {row.attempts} times; it is not tried again",
+    }
+    row.status, row.error, row.finished_at = JobStatus.FAILED, error, utcnow()
+    fail_subject(session, row, error)
+    return True
+
+
 class JobStore:
     """Job transitions over a session factory (the service's writer sessions)."""
 
@@ -171,14 +185,7 @@ class JobStore:
                     others += 1
                 chosen.append(row)
             for row in chosen[:limit]:
-                if row.attempts >= MAX_INTERRUPTIONS:
-                    # a job that was running each time the service died, again and again: stop trying
-                    error = {
-                        "title": "interrupted too often",
-                        "detail": f"the job was interrupted {row.attempts} times; it is not tried again",
-                    }
-                    row.status, row.error, row.finished_at = JobStatus.FAILED, error, utcnow()
-                    fail_subject(session, row, error)
+                if _give_up_if_interrupted_too_often(session, row):
                     failed.append(row.id)
                     continue
                 attempt = row.attempts + 1
@@ -204,13 +211,7 @@ class JobStore:
             ).one_or_none()
             if row is None or row.status != JobStatus.QUEUED:
                 return None, []
-            if row.attempts >= MAX_INTERRUPTIONS:
-                error = {
-                    "title": "interrupted too often",
-                    "detail": f"the job was interrupted {row.attempts} times; it is not tried again",
-                }
-                row.status, row.error, row.finished_at = JobStatus.FAILED, error, utcnow()
-                fail_subject(session, row, error)
+            if _give_up_if_interrupted_too_often(session, row):
                 session.commit()
                 return None, [row.id]
             now = utcnow()

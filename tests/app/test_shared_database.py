@@ -437,3 +437,36 @@ def test_the_dispatcher_claims_again_as_soon_as_a_job_ends(shared, tmp_path):
     elapsed = asyncio.run(scenario())
     assert elapsed < 1.5, f"12 jobs on 2 workers took {elapsed:.1f} s"
     assert len(ids) == 12
+
+
+@pytest.mark.parametrize("how", ["claim", "claim_id"])
+def test_a_job_interrupted_too_often_fails_instead_of_running_again(shared, how):
+    """A job that was running each time its node died MAX_INTERRUPTIONS times is failed with the reason, by the
+    batch claim and by the claim of one delivery alike, and is not handed out."""
+    from app.jobs.status import MAX_INTERRUPTIONS
+
+    _, sessions, store = shared
+    job_id = add_job(sessions, JobKind.SIMULATION, params={"simulation_id": "none"})
+    with sessions() as session:
+        session.execute(update(JobRow).where(JobRow.id == job_id).values(attempts=MAX_INTERRUPTIONS))
+        session.commit()
+    if how == "claim":
+        claimed, failed = store.claim(4, node="node-a")
+        assert claimed == []
+    else:
+        claim, failed = store.claim_id(job_id, "node-a")
+        assert claim is None
+    assert failed == [job_id]
+    ended = row(sessions, job_id)
+    assert ended.status == JobStatus.FAILED and ended.error["title"] == "interrupted too often"
+    # one attempt fewer is still claimed
+    again = add_job(sessions, JobKind.SIMULATION, params={"simulation_id": "none"})
+    with sessions() as session:
+        session.execute(update(JobRow).where(JobRow.id == again).values(attempts=MAX_INTERRUPTIONS - 1))
+        session.commit()
+    if how == "claim":
+        claimed, failed = store.claim(4, node="node-a")
+        assert [c.id for c in claimed] == [again] and failed == []
+    else:
+        claim, failed = store.claim_id(again, "node-a")
+        assert claim is not None and claim.attempts == MAX_INTERRUPTIONS and failed == []
