@@ -233,6 +233,14 @@ WATCH_PROBABILITY = 0.3
 CHANGE_WATCH_PROBABILITY = 0.9
 
 
+def _exceedance(grid: np.ndarray, posterior: np.ndarray, thresholds: Thresholds) -> dict[str, float]:
+    """The posterior probability that the degree [%] is at or above each state's threshold."""
+    return {
+        "watch": float(posterior[grid >= thresholds.watch].sum()),
+        "alarm": float(posterior[grid >= thresholds.alarm].sum()),
+    }
+
+
 def estimate_severity(
     analysis: Analysis,
     banks: TemplateBank | Sequence[tuple[float, Sequence[tuple[TemplateBank, float]]]],
@@ -264,10 +272,7 @@ def estimate_severity(
     beyond = lost_contact_from is not None and median >= lost_contact_from
     if beyond:
         hi = 100.0
-    exceedance = {
-        "watch": float(mix[grid >= thresholds.watch].sum()),
-        "alarm": float(mix[grid >= thresholds.alarm].sum()),
-    }
+    exceedance = _exceedance(grid, mix, thresholds)
     state = thresholds.state(median)
     raised_by_risk = state == "normal" and exceedance["watch"] >= WATCH_PROBABILITY
     if raised_by_risk:
@@ -323,10 +328,7 @@ def estimate_severity(
                 severity.baseline["raised_by_change"] = True
             grid = severity.baseline["_grid"]
             mix = severity.baseline.pop("_posterior")
-            severity.exceedance = {
-                "watch": float(mix[grid >= thresholds.watch].sum()),
-                "alarm": float(mix[grid >= thresholds.alarm].sum()),
-            }
+            severity.exceedance = _exceedance(grid, mix, thresholds)
             severity.raised_by_risk = severity.state == "normal" and severity.exceedance["watch"] >= WATCH_PROBABILITY
             if severity.raised_by_risk:
                 severity.state = "watch"
