@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime as dt
+import hashlib
 import json
 import math
 import os
@@ -46,7 +47,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from model import Gearbox, ManufacturingErrors, OperatingPoint, simulate
+from model import MODEL_VERSION, Gearbox, ManufacturingErrors, OperatingPoint, simulate
 from model.diagnosis import baseline as bl
 from model.diagnosis import causes
 from model.diagnosis.chain import UNKNOWN_POWER_FRACTIONS, finish, prepare, template_duration
@@ -249,7 +250,30 @@ def record(
     w: dict[str, Any], r: dict[str, Any], faults: dict[int, float], scale: float | None = None
 ) -> tuple[np.ndarray, float]:
     """One record of a turbine [m/s²] through its path, with noise; and its static K_γ (``scale``: the
-    turbine's pin and tooth errors [m], else tuned to its K_γ at the record's power)."""
+    turbine's pin and tooth errors [m], else tuned to its K_γ at the record's power).
+
+    With ``--records DIR`` a record is kept there (``.npy``, keyed by everything that made it and the model
+    version) and read back by a later run: a change to the estimator alone is then measured on the very same
+    records in a fraction of the time.
+    """
+    folder = _CACHE.get("records")
+    if folder is None:
+        return _record(w, r, faults, scale)
+    identity = json.dumps([MODEL_VERSION, w, r, sorted(faults.items()), scale, DURATION_S, FS_HZ], sort_keys=True)
+    path = Path(folder) / f"{hashlib.sha256(identity.encode()).hexdigest()[:32]}.npz"
+    if path.exists():
+        with np.load(path, allow_pickle=False) as kept:
+            return kept["x"], float(kept["k_gamma"])
+    x, k_gamma = _record(w, r, faults, scale)
+    partial = path.with_suffix(f".{os.getpid()}.tmp.npz")
+    np.savez(partial, x=x, k_gamma=k_gamma)
+    partial.replace(path)
+    return x, k_gamma
+
+
+def _record(
+    w: dict[str, Any], r: dict[str, Any], faults: dict[int, float], scale: float | None
+) -> tuple[np.ndarray, float]:
     box, k_gamma, _ = with_errors(perturbed_gearbox(w), w, r["power_kw"], scale)
     ripple = {k: r[k] for k in ("p1", "p1_phase_rad", "p3", "p3_phase_rad")}
     result = simulate(
@@ -271,13 +295,16 @@ def record(
 
 # ------------------------------------------------------------------ diagnoses
 
-_CACHE: dict[str, TemplateCache] = {}
+_CACHE: dict[str, Any] = {}
 NOMINAL = Gearbox()
 
 
-def _init(cache_dir: str) -> None:
+def _init(cache_dir: str, records_dir: str | None = None) -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     _CACHE["cache"] = TemplateCache(cache_dir)
+    if records_dir:
+        Path(records_dir).mkdir(parents=True, exist_ok=True)
+        _CACHE["records"] = records_dir
 
 
 def _banks(prepared: Any) -> list:
@@ -797,6 +824,10 @@ def main() -> int:
         help="another draw of the world (the estimator's constants are measured on "
         "one seed and validated on the default)",
     )
+    ap.add_argument(
+        "--records",
+        help="keep the simulated records in this directory and reuse them (for changes to the estimator only)",
+    )
     ap.add_argument("--only", choices=("single", "baselines"), help="run one study (the report is partial)")
     ap.add_argument(
         "--from-json",
@@ -815,7 +846,7 @@ def main() -> int:
         singles = single_jobs(args.quick, args.seed) if args.only != "baselines" else []
         turbines = turbine_jobs(args.quick, args.seed) if args.only != "single" else []
         rows, done = [], []
-        with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(args.cache,)) as pool:
+        with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(args.cache, args.records)) as pool:
             futures = [pool.submit(run_turbine, j) for j in turbines] + [pool.submit(run_single, j) for j in singles]
             for f in tqdm(as_completed(futures), total=len(futures), desc="records", file=sys.stderr):
                 r = f.result()
