@@ -288,24 +288,33 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
     return 0
 
 
-def _follow(sessions: Any, job_ids: list[str], what: str) -> int:
-    """Print the progress of ``job_ids`` every 5 s until each has ended; 0 when all are done."""
+def _follow(sessions: Any, job_ids: list[str], what: str, poll_s: float = 5.0) -> int:
+    """Follow ``job_ids`` until each has ended, with a progress bar of the ended ones on stderr (its counts of
+    done, running, queued and failed beside it), then one summary line; 0 when all are done."""
     import time
+
+    from tqdm import tqdm
 
     from app.fleet import job_progress
 
-    while True:
-        counts = job_progress(sessions, job_ids)
-        ended = sum(counts.get(s, 0) for s in ("done", "failed", "cancelled"))
-        print(
-            f"{what}: {counts.get('done', 0)} done, {counts.get('running', 0)} running, "
-            f"{counts.get('queued', 0)} queued, {ended - counts.get('done', 0)} failed, of {len(job_ids)}",
-            file=sys.stderr,
-            flush=True,
-        )
-        if ended == len(job_ids):
-            return 0 if counts.get("done", 0) == ended else 1
-        time.sleep(5.0)
+    with tqdm(total=len(job_ids), desc=what, unit="job", file=sys.stderr, leave=False) as bar:
+        while True:
+            counts = job_progress(sessions, job_ids)
+            ended = sum(counts.get(s, 0) for s in ("done", "failed", "cancelled"))
+            failed = ended - counts.get("done", 0)
+            bar.set_postfix(
+                done=counts.get("done", 0),
+                running=counts.get("running", 0),
+                queued=counts.get("queued", 0),
+                failed=failed,
+                refresh=False,
+            )
+            bar.update(ended - bar.n)
+            if ended == len(job_ids):
+                break
+            time.sleep(poll_s)
+    print(f"{what}: {counts.get('done', 0)} done, {failed} failed, of {len(job_ids)}", file=sys.stderr, flush=True)
+    return 0 if counts.get("done", 0) == ended else 1
 
 
 def _cmd_reanalyze(args: argparse.Namespace) -> int:

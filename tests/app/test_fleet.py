@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from typing import Any
 
 import pytest
 
@@ -73,10 +74,11 @@ def test_cli_envelope(tmp_path):
 
 
 @pytest.mark.slow  # a service with its pool and two diagnoses (about 20 s)
-def test_reanalyze_replaces_outdated_diagnoses_and_keeps_history(make_service, record_bytes):
+def test_reanalyze_replaces_outdated_diagnoses_and_keeps_history(make_service, record_bytes, capsys):
     """A diagnosis matched with templates of an older model version is re-run by `reanalyze` (the service's
     own workers run the job): the new outcome comes from the current bank, the old one is in its history;
-    a current diagnosis is left alone, and a second run selects nothing."""
+    a current diagnosis is left alone, and a second run selects nothing. ``--wait`` follows the jobs with a
+    progress bar and ends with a count."""
     import datetime as dt
 
     from sqlalchemy import select
@@ -86,9 +88,18 @@ def test_reanalyze_replaces_outdated_diagnoses_and_keeps_history(make_service, r
     from tests.support.service import poll_job, post_record
 
     with make_service(sync_budget_s=60) as client:
-        old = post_record(client, record_bytes["npy_loose"], asset_id="WTG-OLD").json()
-        current = post_record(client, record_bytes["npy_loose"], asset_id="WTG-NEW").json()
-        assert old["status"] == current["status"] == "done"
+
+        def diagnosed(answer: Any) -> dict:
+            """The diagnosis of a POST, once its job is done (a loaded machine can answer 202 first)."""
+            body = answer.json()
+            if answer.status_code == 202:
+                assert poll_job(client, body["job_id"], timeout_s=300)["status"] == "done"
+                body = client.get(f"/v1/diagnoses/{body['diagnosis_id']}").json()
+            return body
+
+        old = diagnosed(post_record(client, record_bytes["npy_loose"], asset_id="WTG-OLD"))
+        current = diagnosed(post_record(client, record_bytes["npy_loose"], asset_id="WTG-NEW"))
+        assert old["status"] == current["status"] == "done", (old, current)
         sessions = client.app.state.writer
         with sessions() as session:  # as if the first had been diagnosed under a previous model
             bank = session.get(TemplateSetRow, old["severity"]["template_set_id"])
@@ -105,6 +116,11 @@ def test_reanalyze_replaces_outdated_diagnoses_and_keeps_history(make_service, r
         client.app.state.runner.wake()
         job = poll_job(client, queued["jobs"][0], timeout_s=60)
         assert job["kind"] == "reanalysis" and job["status"] == "done", job
+        from app.cli import _follow
+
+        assert _follow(sessions, queued["jobs"], "re-analyses", poll_s=0.01) == 0
+        err = capsys.readouterr().err
+        assert "re-analyses: 1 done, 0 failed, of 1" in err and "/1 [" in err  # the bar, then the summary
         again = client.get(f"/v1/diagnoses/{old['id']}").json()
         assert again["severity"]["template_set_id"] == bank.id
         assert again["severity"]["state"] == old["severity"]["state"]
