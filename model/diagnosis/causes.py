@@ -247,7 +247,10 @@ def blend(parts: Sequence[tuple[Templates, float]]) -> Templates:
     total = sum(w for _, w in parts)
 
     def mix(name: str) -> np.ndarray:
-        return sum(getattr(t, name) * (w / total) for t, w in parts)
+        out = np.zeros_like(getattr(first, name))
+        for t, w in parts:
+            out = out + getattr(t, name) * (w / total)
+        return out
 
     return Templates(
         bank=first.bank,
