@@ -15,6 +15,7 @@ Templates (simulated records) and real records go through the same
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -38,7 +39,7 @@ from ..signal.speed import estimate_carrier_speed
 __all__ = ["ANALYSIS_VERSION", "Analysis", "AnalysisError", "analyze", "envelope_band"]
 
 #: Bump whenever a change alters features: part of every template-cache key.
-ANALYSIS_VERSION = "2.0.0"
+ANALYSIS_VERSION = "2.1.0"
 
 #: The envelope band in mesh orders: 10–1000 Hz at the paper's f_m = 17.2 Hz (docs/model.md §8),
 #: so that the same gear-mesh content is enveloped at every speed.
@@ -218,33 +219,59 @@ def _line_features(
     }
 
 
+#: Mesh harmonics n whose cluster of planet-pass lines is read against its neighbours' (mesh_cluster_n): where a
+#: loose fit's bore friction fills a trough of the stage's response (533 Hz and 843 Hz at 12 rpm,
+#: docs/causes-exploration.md, "every planet loose"). Only harmonics whose own mesh order n Z_r is not a multiple
+#: of N count, here and as neighbours: the others' mesh line survives the planets' phasing (Eq. 51) and is shaped
+#: by the path's tightness η, not by the stage.
+MESH_CLUSTER_HARMONICS = (31, 49)
+#: The carrier orders either side of n Z_r whose planet-pass lines make up harmonic n's cluster.
+MESH_CLUSTER_HALF_WIDTH = 10
+
+
+class _LineEnergy:
+    """Noise-corrected energy of planet-pass lines in an amplitude spectrum (shared by the band and the
+    mesh-cluster ratios): the noise each line bin carries is the median power of the bins between the carrier
+    harmonics nearby over ln 2 (exponentially distributed noise power), subtracted line by line, so that
+    broadband noise does not pull a ratio towards 1."""
+
+    def __init__(self, spectrum: tuple[np.ndarray, np.ndarray], f_c: float):
+        self.freqs, amp = spectrum
+        self.df = self.freqs[1] - self.freqs[0]
+        self.power = np.asarray(amp, dtype=float) ** 2
+        self.f_c = f_c
+        grid = np.rint(np.arange(1, int(self.freqs[-1] / f_c)) * f_c / self.df).astype(int)
+        self.between = np.ones(self.freqs.size, dtype=bool)
+        for shift in (-1, 0, 1):
+            self.between[np.clip(grid + shift, 0, self.freqs.size - 1)] = False
+
+    def __call__(self, orders: np.ndarray, noise_hz: tuple[float, float]) -> tuple[float, float]:
+        """The lines k f_c (``orders``) less their noise, read from the bins between lines in ``noise_hz``
+        [Hz]; and the energy's variance (each bin: σ² (2 P − σ²), σ² the noise) [(m/s²)⁴]."""
+        lines = self.power[np.rint(orders * self.f_c / self.df).astype(int)]
+        off = self.between & (self.freqs >= noise_hz[0]) & (self.freqs < noise_hz[1])
+        noise = float(np.median(self.power[off])) / math.log(2.0) if np.any(off) else 0.0
+        variance = float(np.sum(noise * np.maximum(2.0 * lines - noise, noise)))
+        return max(float(lines.sum()) - noise * lines.size, 0.0), variance
+
+
 def path_band_ratios(spectrum: tuple[np.ndarray, np.ndarray], f_c: float, f_m: float, planets: int) -> dict[str, float]:
     """Each band of :data:`PATH_BANDS_MESH_ORDERS` that the spectrum holds: the energy of the planet-pass
-    lines m N f_c inside it over the energy of those in the equal-width bands either side [-].
+    lines m N f_c inside it over the energy of those in the equal-width bands either side [-]; and each
+    mesh cluster of :data:`MESH_CLUSTER_HARMONICS` (:func:`mesh_cluster_ratios`). Each ratio's read
+    scatter (log, first order) comes as ``<name>_sigma``.
 
     Only the lines every healthy stage has count (docs/model.md §1.2): a planet carrying more or less than
     its share adds lines at k f_c, k ∤ N, but leaves these alone, so the ratio reads the transfer path and
-    not the load pattern. The noise each line bin carries, the median power of the bins between the lines
-    of the band over ln 2, is subtracted, so that broadband noise does not pull the ratio towards 1.
+    not the load pattern. Their noise is subtracted (:class:`_LineEnergy`).
     """
-    freqs, amp = spectrum
-    df = freqs[1] - freqs[0]
+    energy_of = _LineEnergy(spectrum, f_c)
+    freqs = energy_of.freqs
     k = np.arange(planets, int(freqs[-1] / f_c), planets)
-    idx = np.rint(k * f_c / df).astype(int)
-    hz, power = freqs[idx], amp[idx] ** 2
-    grid = np.rint(np.arange(1, int(freqs[-1] / f_c)) * f_c / df).astype(int)
-    between = np.ones(freqs.size, dtype=bool)
-    for shift in (-1, 0, 1):
-        between[np.clip(grid + shift, 0, freqs.size - 1)] = False
+    hz = k * f_c
 
     def energy(a: float, b: float) -> tuple[float, float]:
-        """The lines' energy less their noise, and its variance (each bin: σ² (2 P − σ²), σ² the noise)."""
-        lines = power[(hz >= a) & (hz < b)]
-        off = between & (freqs >= a) & (freqs < b)
-        # noise power per bin: exponentially distributed, so its mean is the median over ln 2
-        noise = float(np.median(amp[off] ** 2)) / math.log(2.0) if np.any(off) else 0.0
-        variance = float(np.sum(noise * np.maximum(2.0 * lines - noise, noise)))
-        return max(float(lines.sum()) - noise * lines.size, 0.0), variance
+        return energy_of(k[(hz >= a) & (hz < b)], (a, b))
 
     out: dict[str, float] = {}
     for name, (lo, hi) in PATH_BANDS_MESH_ORDERS.items():
@@ -258,8 +285,50 @@ def path_band_ratios(spectrum: tuple[np.ndarray, np.ndarray], f_c: float, f_m: f
         outer = below + above
         if inner > 0 and outer > 0:
             out[name] = float(inner / outer)
-            # the read's own scatter, as a log standard deviation (first order)
             out[f"{name}_sigma"] = float(math.sqrt(v_inner / inner**2 + (v_below + v_above) / outer**2))
+    out.update(mesh_cluster_ratios(energy_of, f_m, planets))
+    return out
+
+
+def mesh_cluster_ratios(
+    energy_of: _LineEnergy, f_m: float, planets: int, harmonics: Sequence[int] = MESH_CLUSTER_HARMONICS
+) -> dict[str, float]:
+    """For each mesh harmonic n of ``harmonics``: the energy E_n of its cluster (the planet-pass lines k f_c,
+    N | k, within :data:`MESH_CLUSTER_HALF_WIDTH` carrier orders of n Z_r) over the log-linear interpolation of
+    its nearest neighbours' a < n < b (docs/model.md Eq. 108):
+
+        ln R_n = ln E_n − [(b − n) ln E_a + (n − a) ln E_b] / (b − a)
+
+    which cancels the sensor gain, a path tilt linear in mesh order and (harmonics with n Z_r ≢ 0 mod N only,
+    neighbours too) the path tightness η. ``mesh_cluster_<n>`` [-] and its read scatter ``_sigma`` (log)."""
+    z_ring = round(f_m / energy_of.f_c)
+    top = energy_of.freqs[-1]
+
+    def suppressed(n: int) -> bool:  # its own mesh line cancels in the planets' phasing (Eq. 51)
+        return (n * z_ring) % planets != 0
+
+    def cluster(n: int) -> tuple[float, float] | None:
+        if (n + 0.5) * f_m >= top:
+            return None
+        k = np.arange(n * z_ring - MESH_CLUSTER_HALF_WIDTH, n * z_ring + MESH_CLUSTER_HALF_WIDTH + 1)
+        energy, variance = energy_of(k[k % planets == 0], ((n - 0.5) * f_m, (n + 0.5) * f_m))
+        return (math.log(energy), variance / energy**2) if energy > 0 else None
+
+    out: dict[str, float] = {}
+    for n in harmonics:
+        if not suppressed(n):
+            continue
+        a = next((m for m in range(n - 1, 0, -1) if suppressed(m)), None)
+        b = next(m for m in range(n + 1, n + planets + 2) if suppressed(m))
+        if a is None:
+            continue
+        here, below, above = cluster(n), cluster(a), cluster(b)
+        if here is None or below is None or above is None:
+            continue
+        (ln_n, v_n), (ln_a, v_a), (ln_b, v_b) = here, below, above
+        wa, wb = (b - n) / (b - a), (n - a) / (b - a)
+        out[f"mesh_cluster_{n}"] = math.exp(ln_n - wa * ln_a - wb * ln_b)
+        out[f"mesh_cluster_{n}_sigma"] = math.sqrt(v_n + wa**2 * v_a + wb**2 * v_b)
     return out
 
 

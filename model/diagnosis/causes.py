@@ -75,6 +75,8 @@ MAX_RIPPLE = 0.2
 #: The prior of the 1P ripple: half-normal in a_1 with this scale (a rotor imbalance or wind shear of a few
 #: per cent of the mean torque).
 RIPPLE_PRIOR_SCALE = 0.04
+#: The largest load asymmetry |S| tried as a nuisance of every-planet looseness (K_γ ≈ 1.3 with one light planet).
+NUISANCE_ASYMMETRY_MAX = 0.9
 #: 1P ripple on top of looseness (a nuisance): the amplitudes tried and their prior weights.
 NUISANCE_RIPPLE = ((0.0, 0.6), (0.01, 0.25), (0.025, 0.15))
 #: Looseness degree grid of the posterior [%], and the lowest degree the looseness families start at.
@@ -97,7 +99,10 @@ MODEL_ERROR_LINE = 0.15
 #: bands show, was called healthy. The support-mode band, read on 44 of the 60 records, scatters by 0.26.
 #: Bands not measured there keep 0.10. (The RMS about the template, which counts the mean offset, is 0.69 for
 #: mesh-26; with 0.7 the nominal gearbox's every-planet looseness at 40 % fell below P 0.8: left at 0.6.)
-BAND_ERROR = {"mesh_26": 0.6, "mesh_57": 0.1, "support_mode": 0.25}
+#: The mesh-cluster ratios (docs/model.md Eq. 108), measured the same way on 84 healthy records of two draws of the
+#: perturbed world that the validation does not use (seeds 11 and 12): ln R_31 sits +0.08 above the nominal
+#: template with a scatter of 0.10 (RMS 0.13), ln R_49 −0.01 and 0.04 (RMS 0.04); the mesh damping ratio moves both.
+BAND_ERROR = {"mesh_26": 0.6, "mesh_57": 0.1, "support_mode": 0.25, "mesh_cluster_31": 0.13, "mesh_cluster_49": 0.04}
 BAND_ERROR_DEFAULT = 0.10
 #: Correlations of the band errors on an unknown gearbox: one whose mesh damping or path differs moves the mesh
 #: bands together, in opposite senses. Measured on 40 healthy records of a draw of the perturbed world that the
@@ -106,8 +111,17 @@ BAND_ERROR_CORRELATION = {
     ("mesh_26", "mesh_57"): -0.71,
     ("mesh_26", "support_mode"): 0.24,
     ("mesh_57", "support_mode"): -0.20,
+    # seeds 11 and 12, 84 records (±0.1)
+    ("mesh_cluster_31", "mesh_cluster_49"): -0.45,
+    ("mesh_cluster_31", "mesh_57"): -0.19,
+    ("mesh_cluster_49", "mesh_57"): -0.09,
 }
-BAND_CHANGE_ERROR = 0.03
+#: The template's error on a change of the bands since the turbine's own baseline (log), per band: the turbine's
+#: path cancels and only the change's shape is modelled. The mesh clusters' change with every planet loose scales
+#: with the bore friction (it doubles from μ = 0.15 to 0.3; the perturbed world spans 0.1–0.3), so its error is
+#: about half of the nominal change (+0.21 and −0.10); 0.03 for the rest.
+BAND_CHANGE_ERROR = {"mesh_cluster_31": 0.10, "mesh_cluster_49": 0.05}
+BAND_CHANGE_ERROR_DEFAULT = 0.03
 #: Spread of the planet-pass line ratios A(m N f_c)/A(N f_c), m = 2, 3, about their template (log): they
 #: carry the path tightness η (Eq. 39), which shapes every line. Measured as for BAND_ERROR: 0.20 (m = 2) and
 #: 0.30 (m = 3) about the template at the record's own η.
@@ -426,7 +440,11 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
     degrees = np.array([0.0] + [t.meta[i]["degree"] for i in members])
     order = [h] + members
     top = degrees[-1]
-    grid = np.arange(DEGREE_MIN, top + 1e-9, DEGREE_STEP)
+    # every planet loose: the features are the loose state's at any degree from the first member on, so the
+    # grid starts there; interpolated towards the healthy member it would read a weaker change (a fit with
+    # less friction) as a smaller degree, which the physics does not say
+    start = degrees[1] if planets == t.bank.gearbox.gears.planets else DEGREE_MIN
+    grid = np.arange(start, top + 1e-9, DEGREE_STEP)
     j = np.clip(np.searchsorted(degrees, grid, side="right") - 1, 0, degrees.size - 2)
     w = ((grid - degrees[j]) / (degrees[j + 1] - degrees[j]))[:, None, None]
     lo, hi = np.array(order)[j], np.array(order)[j + 1]
@@ -434,12 +452,26 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
     path = (1 - w) * t.path[lo] + w * t.path[hi]
     bands = (1 - w) * t.bands[lo] + w * t.bands[hi]
     ripple = _component(t, "torque_ripple", RIPPLE_P1)
+    # every planet loose leaves no k f_c lines of its own (the planets' symmetry cancels them), so the lines
+    # such a gearbox shows are its pin and tooth errors': the load asymmetry is a nuisance of this family, with
+    # the healthy fleet's prior (one or two loose planets draw their own asymmetry, far larger)
+    if planets == t.bank.gearbox.gears.planets:
+        ls_member = t.meta[t.index("load_sharing")[0]]
+        asym = _component(t, "load_sharing", max(ls_member["asymmetry"], 1e-6))
+        s_values = np.concatenate([[0.0], np.geomspace(HEALTHY_ASYMMETRY, NUISANCE_ASYMMETRY_MAX, 7)])
+        # half-normal prior mass of each point: density × the cell it stands for (log-spaced: ∝ the value)
+        cells = np.gradient(s_values)
+        s_weights = np.exp(-0.5 * (s_values / ASYMMETRY_PRIOR_SCALE) ** 2) * cells
+        s_weights /= s_weights.sum()
+    else:
+        asym, s_values, s_weights = np.zeros_like(ripple), np.zeros(1), np.ones(1)
     faults, log_prior, parameter = [], [], []
     for a, weight in NUISANCE_RIPPLE:
-        faults.append(_power_sum(fault, a * ripple[None]))
-        log_prior.append(np.full(grid.size, math.log(weight / grid.size)))
-        parameter.append(grid)
-    rep = len(NUISANCE_RIPPLE)
+        for s_value, s_weight in zip(s_values, s_weights, strict=True):
+            faults.append(_power_sum(fault, a * ripple[None], s_value * asym[None]))
+            log_prior.append(np.full(grid.size, math.log(weight * s_weight / grid.size)))
+            parameter.append(grid)
+    rep = len(NUISANCE_RIPPLE) * s_values.size
     return FamilyGrid(
         fault=np.concatenate(faults),
         path=np.concatenate([path] * rep),

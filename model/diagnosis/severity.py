@@ -24,6 +24,7 @@ from . import baseline as bl
 from .analysis import Analysis
 from .causes import (
     BAND_CHANGE_ERROR,
+    BAND_CHANGE_ERROR_DEFAULT,
     CHANGE_PRIOR,
     NOISE_READ_FACTOR,
     NOISE_RICE_SCALE,
@@ -405,7 +406,7 @@ def compare_with_baseline(
         ),
         band_names=names,
         orders=obs.orders,
-        band_model_error=BAND_CHANGE_ERROR,
+        band_model_error=np.array([BAND_CHANGE_ERROR.get(k, BAND_CHANGE_ERROR_DEFAULT) for k in names]),
     )
     # the bands the baseline holds may be fewer than the record's (a band at the noise floor in its period):
     # the templates are compared in the same bands as the change

@@ -42,9 +42,11 @@ from .analysis import ANALYSIS_VERSION, analyze
 #: looseness starts; from about 77 % the loose ring has lost contact with the bore and the signal stops
 #: changing (docs/model.md §5), so 80 and 90 % show that plateau.
 DEFAULT_DEGREES = (0.0, 1.0, 2.5, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0)
-#: Degrees [%] of the members with two planets (1 and 2) and with every planet loose.
-PAIR_DEGREES = (10.0, 20.0, 40.0, 60.0)
-ALL_DEGREES = (10.0, 20.0, 40.0, 60.0)
+#: Degrees [%] of the members with two planets (1 and 2) and with every planet loose. Every planet loose
+#: changes the features by the same from 10 to 60 % (docs/causes-exploration.md: the loose rings all sit
+#: the same way, the clearance only offsets the planets), so three members span it, to 70 % like the pair.
+PAIR_DEGREES = (10.0, 20.0, 40.0, 60.0, 70.0)
+ALL_DEGREES = (10.0, 40.0, 70.0)
 #: The planet the one-planet members make loose. At constant speed without a keyphasor the
 #: features do not depend on which planet it is (they differ only in phase).
 TEMPLATE_PLANET = 1

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
 from model import Gearbox
-from model.diagnosis.analysis import analyze
+from model.diagnosis.analysis import MESH_CLUSTER_HARMONICS, analyze
 from model.errors import AnalysisError
 from tests.support.signals import planetary_comb
 
@@ -93,3 +95,47 @@ def test_template_analysis_shares_the_envelope_and_skips_the_iso_zones():
     assert np.array_equal(np.asarray(full.features["angle_profile"]), alone)
     # a different envelope gives a different profile: the argument is used, not ignored
     assert not np.allclose(alone, angle_profile(x, FS, band, angle, 3, env=envelope(x, FS, (20.0, 600.0))))
+
+
+def _cluster_logs(features):
+    bands = features["path_bands"]
+    return {n: math.log(bands[f"mesh_cluster_{n}"]) for n in MESH_CLUSTER_HARMONICS}
+
+
+def test_mesh_clusters_read_every_planet_loose_and_nothing_else(bank_12rpm):
+    """The mesh-cluster ratios (docs/model.md Eq. 108) of the session's bank, at every path tightness η: every
+    planet loose fills the 533 Hz trough (ln R_31 up) and lowers the 843 Hz cluster (ln R_49 down) by the same at
+    10, 40 and 70 %, while the load-sharing and 1P-ripple members leave both alone and η moves the healthy
+    member's by less than the every-planet change's tenth. (Measured when chosen: +0.21 and −0.10; load sharing
+    and ripple ≤ 0.01 sd of a perturbed fleet's scatter.)"""
+    healthy = bank_12rpm.member("healthy")[0]["by_eta"]
+    every = bank_12rpm.member("looseness", 3)
+    assert len(every) >= 3
+    for eta, features in healthy.items():
+        h = _cluster_logs(features)
+        changes = [{n: v - h[n] for n, v in _cluster_logs(m["by_eta"][eta]).items()} for m in every]
+        assert min(c[31] for c in changes) > 0.12, (eta, changes)
+        assert max(c[49] for c in changes) < -0.05, (eta, changes)
+        for n in MESH_CLUSTER_HARMONICS:  # the loose state, not the degree
+            assert max(c[n] for c in changes) - min(c[n] for c in changes) < 0.05, (eta, n, changes)
+        for cause in ("load_sharing", "torque_ripple"):
+            other = _cluster_logs(bank_12rpm.member(cause)[0]["by_eta"][eta])
+            assert max(abs(other[n] - h[n]) for n in MESH_CLUSTER_HARMONICS) < 0.01, (eta, cause)
+    spread = {n: np.ptp([_cluster_logs(f)[n] for f in healthy.values()]) for n in MESH_CLUSTER_HARMONICS}
+    assert max(spread.values()) < 0.02, spread
+
+
+def test_mesh_clusters_cancel_gain_and_a_tilt_linear_in_mesh_order():
+    """ln R_n of a record heard ×7 louder through a path whose log gain rises linearly with the mesh order
+    (×e over 50 harmonics) equals the record's own: Eq. 108 cancels both (the clusters' ±10 carrier orders are
+    0.12 mesh orders wide, so the tilt inside a cluster is below 0.5 %)."""
+    from model import simulate
+
+    result = simulate("paper-2mw", faults={1: 40.0, 2: 40.0, 3: 40.0}, duration_s=30.0)
+    x = result.sensor_acceleration
+    f = np.fft.rfftfreq(x.size, 1.0 / result.fs_hz)
+    heard = 7.0 * np.fft.irfft(np.fft.rfft(x) * np.exp(0.02 * f / 17.2), n=x.size)
+    own = _cluster_logs(analyze(x, result.fs_hz, Gearbox(), speed_rpm=12.0).features)
+    other = _cluster_logs(analyze(heard, result.fs_hz, Gearbox(), speed_rpm=12.0).features)
+    for n in MESH_CLUSTER_HARMONICS:
+        assert other[n] == pytest.approx(own[n], abs=0.01)

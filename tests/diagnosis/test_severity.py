@@ -59,6 +59,7 @@ def records():
         "loose65": (Gearbox(), {2: 65.0}, None),
         "loose85": (Gearbox(), {3: 85.0}, None),
         "all40": (Gearbox(), {1: 40.0, 2: 40.0, 3: 40.0}, None),
+        "all55_ordinary": (Gearbox(errors=ORDINARY), {1: 55.0, 2: 55.0, 3: 55.0}, ORDINARY_RIPPLE),
     }
     return {
         name: simulate(box, faults=faults, torque_ripple=ripple, duration_s=30.0).sensor_acceleration
@@ -148,6 +149,21 @@ def test_every_planet_loose_is_not_called_healthy(records, bank_12rpm):
     assert sev.causes[0]["cause"] == "looseness" and sev.causes[0]["probability"] > 0.8
     assert sev.causes[0]["parameter"]["loose_planets"] == "all"
     assert sev.state != "normal"
+
+
+def test_every_planet_loose_on_a_gearbox_as_built(records, bank_12rpm):
+    """Every planet loose at 55 % on the ordinary gearbox (K_γ 1.10 of its own pin and tooth errors, run-outs, 1 %
+    1P) at 20 dB: its k f_c lines are the errors', so it must not pass for one or two planets slightly loose (as it
+    did while the every-planet family had no load asymmetry of its own). The family's degree is not observable
+    (docs/causes-exploration.md), so the interval spans most of the family's 10–70 %, and the verdict is watch,
+    not alarm, on a degree the record cannot show."""
+    sev = _severity(_with_noise(records["all55_ordinary"], 20.0, 6), bank_12rpm)
+    loose = _cause(sev, "looseness")
+    assert sev.causes[0]["cause"] == "looseness" and loose["probability"] > 0.8
+    assert loose["parameter"]["loose_planets"] == "all"
+    lo, hi = loose["parameter"]["interval_percent"]
+    assert lo <= 15.0 and hi >= 60.0
+    assert sev.state == "watch"
 
 
 def test_beyond_loss_of_contact_is_said(records, bank_12rpm):
