@@ -141,6 +141,13 @@ def evidence_sentences(
                 f"The change is looseness with probability {base['looseness_probability']:.2f} and its interval "
                 f"reaches the watch threshold: watch, though its median is below it."
             )
+        if base.get("kept_by_record"):
+            ev.append(
+                f"The change is beyond the baseline's scatter and this record alone is {severity.single_record_state}: "
+                f"watch, though the change's own degree is below the threshold (a change from the turbine's "
+                f"baseline is weighed with the nominal templates' shapes, and it does not clear a record that "
+                f"itself calls for a closer look)."
+            )
         growth = base.get("trend")
         if growth and growth.get("growing"):
             ev.append(

@@ -333,6 +333,12 @@ def estimate_severity(
             severity.raised_by_risk = severity.state == "normal" and severity.exceedance["watch"] >= WATCH_PROBABILITY
             if severity.raised_by_risk:
                 severity.state = "watch"
+            # the record has changed beyond the baseline's scatter and, alone, already reaches watch: the change's
+            # shape is the nominal templates' (a loose planet's change can pass for a ripple change), so a
+            # significant change does not clear what the record itself raises
+            if severity.state == "normal" and severity.baseline["significant"] and state != "normal":
+                severity.state = "watch"
+                severity.baseline["kept_by_record"] = True
             region = {
                 "normal": grid < thresholds.watch,
                 "watch": (grid >= thresholds.watch) & (grid < thresholds.alarm),

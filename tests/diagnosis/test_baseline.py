@@ -151,3 +151,39 @@ def test_a_noisier_healthy_record_is_not_refused_from_a_baseline(turbine):
     noisy = _result(_noisy(x, 8.0, 77), 1975.0)
     classes = bl.build(_readings(turbine["base"][:4] + [noisy]), 3)
     assert len(next(iter(classes.values())).diagnosis_ids) == bl.MIN_RECORDS
+
+
+def test_a_significant_change_does_not_clear_what_the_record_raises(turbine, bank_12rpm, monkeypatch):
+    """The state rule with a baseline: when the record has changed beyond the baseline's scatter but the change
+    reads as no looseness (as a loose planet's change read as a ripple change did in the field validation), a
+    record that alone is watch or alarm stays at least watch, and says why; a change within the scatter still
+    clears it (the turbine's fixed asymmetry is what the baseline is for)."""
+    from model.diagnosis import severity as severity_module
+
+    classes = bl.build(_readings(turbine["base"]), 3)
+    _, analysis = turbine["loose40"]
+    assert estimate_severity(analysis, bank_12rpm).state != "normal"
+    real = severity_module.compare_with_baseline
+
+    def change_read_as(significant: bool):
+        def compare(*args, **kwargs):
+            out = real(*args, **kwargs)
+            mix = np.zeros_like(out["_grid"])
+            mix[0] = 1.0
+            out.update(
+                significant=significant,
+                change={"degree_percent": 0.0, "interval_percent": [0.0, 0.0]},
+                looseness_probability=0.0,
+                _posterior=mix,
+            )
+            return out
+
+        return compare
+
+    monkeypatch.setattr(severity_module, "compare_with_baseline", change_read_as(True))
+    kept = estimate_severity(analysis, bank_12rpm, baseline=_baseline_doc(classes))
+    assert kept.state == "watch" and kept.baseline["kept_by_record"]
+    assert any("does not clear" in sentence for sentence in kept.evidence)
+    monkeypatch.setattr(severity_module, "compare_with_baseline", change_read_as(False))
+    cleared = estimate_severity(analysis, bank_12rpm, baseline=_baseline_doc(classes))
+    assert cleared.state == "normal" and not cleared.baseline.get("kept_by_record")
