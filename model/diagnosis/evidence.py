@@ -167,6 +167,12 @@ def evidence_sentences(
             f"probability {severity.exceedance['watch']:.2f}: watch, for a closer look (a later record, the "
             f"turbine's baseline) before the fault has time to grow."
         )
+    if severity.raised_by_unexplained:
+        ev.append(
+            f"No family of the bank explains this record (probability {post.probability('unexplained'):.2f} that "
+            f"none does): watch, not normal, because the record does not show a healthy gearbox either. Check the "
+            f"gearbox parameters, the operating point and the sensor."
+        )
     ev.append(f"State {severity.state} with probability {severity.confidence:.2f}.")
     planet = severity.planet
     if planet.get("observable") and planet.get("planets"):

@@ -88,6 +88,8 @@ class Severity:
     exceedance: dict[str, float] = field(default_factory=dict)
     #: the state was raised to watch by :data:`WATCH_PROBABILITY` (the median is below the threshold)
     raised_by_risk: bool = False
+    #: the state was raised to watch by :data:`UNEXPLAINED_WATCH_PROBABILITY` (no family fits the record)
+    raised_by_unexplained: bool = False
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -229,6 +231,12 @@ def _banks_templates(obs: Observation, banks: Sequence[tuple[float, Sequence[tup
 #: ``alarm`` keeps the stricter rule (the median at or above the alarm threshold: more likely than not).
 WATCH_PROBABILITY = 0.3
 
+#: A record that the broad ``unexplained`` model explains with at least this probability is ``watch``, never
+#: ``normal``: it fits no family the bank holds (a gearbox unlike its templates, a sensor fault, a cause outside
+#: the bank), and "normal" would claim more than it shows. Field validation: healthy perturbed records reach
+#: P(unexplained) 0.02 at most; loose planets at half power, unlike any template, 0.7–1.0.
+UNEXPLAINED_WATCH_PROBABILITY = 0.5
+
 #: With a baseline, a significant change whose looseness probability is at least this, and whose 90 % interval
 #: reaches the watch threshold, is watch though its median is below it (docs/severity-notes.md § Baselines).
 CHANGE_WATCH_PROBABILITY = 0.9
@@ -284,6 +292,11 @@ def estimate_severity(
         "alarm": grid >= thresholds.alarm,
     }[state]
     confidence = float(mix[region].sum())
+    unexplained = post.probability("unexplained")
+    raised_by_unexplained = state == "normal" and unexplained >= UNEXPLAINED_WATCH_PROBABILITY
+    if raised_by_unexplained:
+        # the state rests on the record fitting no family, not on its degree: its confidence is that probability
+        state, confidence = "watch", unexplained
     causes = causes_list(post, primary, lost_contact_from)
     power = {
         "given": power_given,
@@ -309,6 +322,7 @@ def estimate_severity(
         gain=float(post.goodness.get("gain", 1.0)),
         exceedance=exceedance,
         raised_by_risk=raised_by_risk,
+        raised_by_unexplained=raised_by_unexplained,
     )
     if baseline is not None:
         templates = _banks_templates(obs, banks)

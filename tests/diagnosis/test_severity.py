@@ -166,6 +166,23 @@ def test_every_planet_loose_on_a_gearbox_as_built(records, bank_12rpm):
     assert sev.state == "watch"
 
 
+def test_a_record_no_family_explains_is_watch_not_normal(records, bank_12rpm):
+    """The healthy record, its envelope modulated at 5 and 7 f_c only (30 %), at 25 dB: strong k f_c lines in a
+    pattern no cause of the bank makes (load sharing and looseness fall off from k = 1, 2; ripple sits at
+    3m ± 1 around its f_c). The answer is ``unexplained`` and the state watch, not normal, saying why; the same
+    record unmodulated stays normal."""
+    x = records["healthy"]
+    t = np.arange(x.size) / FS
+    f_c = 12.0 / 60.0
+    odd = x * (1.0 + 0.3 * np.cos(2 * np.pi * 5 * f_c * t) + 0.3 * np.cos(2 * np.pi * 7 * f_c * t + 1.0))
+    sev = _severity(_with_noise(odd, 25.0, 7), bank_12rpm)
+    assert sev.causes[0]["cause"] == "unexplained" and sev.causes[0]["probability"] >= 0.5
+    assert sev.state == "watch" and sev.raised_by_unexplained
+    assert any("No family of the bank explains this record" in sentence for sentence in sev.evidence)
+    plain = _severity(_with_noise(x, 25.0, 7), bank_12rpm)
+    assert plain.state == "normal" and not plain.raised_by_unexplained
+
+
 def test_beyond_loss_of_contact_is_said(records, bank_12rpm):
     """85 % on planet 3 (beyond the bank's last degree): looseness, alarm, and the degree reported as beyond the
     loss of bore contact with an interval that reaches 100 %."""
