@@ -75,6 +75,10 @@ MAX_RIPPLE = 0.2
 #: The prior of the 1P ripple: half-normal in a_1 with this scale (a rotor imbalance or wind shear of a few
 #: per cent of the mean torque).
 RIPPLE_PRIOR_SCALE = 0.04
+#: How far the gearbox's degree scale may be from the templates' (factor, prior weight): the clearance acts
+#: against static deflections set by contact and fit stiffnesses known to a factor of 0.7–1.4 (the perturbed
+#: world of docs/validation-field.md draws the bore contact stiffness ×0.7–1.4, the loose fit's ×0.5–2).
+DEGREE_SCALE_NUISANCE = ((0.7, 0.25), (1.0, 0.5), (1.4, 0.25))
 #: The largest load asymmetry |S| tried as a nuisance of every-planet looseness (K_γ ≈ 1.3 with one light planet).
 NUISANCE_ASYMMETRY_MAX = 0.9
 #: 1P ripple on top of looseness (a nuisance): the amplitudes tried and their prior weights.
@@ -82,6 +86,12 @@ NUISANCE_RIPPLE = ((0.0, 0.6), (0.01, 0.25), (0.025, 0.15))
 #: Looseness degree grid of the posterior [%], and the lowest degree the looseness families start at.
 DEGREE_STEP = 0.5
 DEGREE_MIN = 0.5
+#: The looseness families' own degree points [%]: (up to, step) pieces, fine where the lines change fast (the
+#: clearance reaches 1 mm at 10 %) and coarser where they change slowly; every planet loose, whose features do
+#: not change with the degree, on a coarse grid. Each point stands for the degrees of its cell, and its posterior
+#: mass is spread over that cell on the DEGREE_STEP grid of the answer.
+DEGREE_PIECES = ((10.0, 0.5), (40.0, 1.0), (100.0, 2.0))
+DEGREE_PIECES_EVERY = ((100.0, 5.0),)
 #: Planet-pass harmonics m N f_c used for the gain (m = 1..PATH_LINES).
 PATH_LINES = 3
 #: Model error of the template lines, as log-amplitude standard deviations: one part common to every
@@ -321,6 +331,8 @@ class FamilyGrid:
     bands: np.ndarray  # (G, E, J)
     log_prior: np.ndarray  # (G,) log prior weight of each parameter point (normalised)
     parameter: np.ndarray  # (G,) the family's parameter at each point (degree, |S|, a_1)
+    # looseness: the template degree each point reads (its degree on the templates' scale, DEGREE_SCALE_NUISANCE)
+    effective: np.ndarray | None = None
 
 
 def _log_gain(obs: Observation, path: np.ndarray) -> np.ndarray:
@@ -430,6 +442,47 @@ def linear_family(t: Templates, cause: str) -> FamilyGrid:
     )
 
 
+def degree_points(start: float, top: float, pieces: Sequence[tuple[float, float]]) -> np.ndarray:
+    """Degree points [%] from ``start`` to ``top`` with the step of each (up to, step) piece, on the
+    DEGREE_STEP grid."""
+    points, d = [], start
+    for upto, step in pieces:
+        while d <= min(upto, top) + 1e-9:
+            points.append(d)
+            d += step
+    if points[-1] < top - 1e-9:
+        points.append(top)
+    return np.round(np.array(points) / DEGREE_STEP) * DEGREE_STEP
+
+
+def _edges(points: np.ndarray) -> np.ndarray:
+    """The bounds of the degrees each point stands for: half-way to its neighbours, the ends at the first and
+    last point (the family's own range) [%]."""
+    return np.concatenate([[points[0]], 0.5 * (points[1:] + points[:-1]), [points[-1]]])
+
+
+def _cells(points: np.ndarray) -> np.ndarray:
+    """The width of the degrees each point stands for (a lone point: 1) [%]."""
+    return np.diff(_edges(points)) if points.size > 1 else np.ones(1)
+
+
+def _spread(values: np.ndarray, mass: np.ndarray, degree_grid: np.ndarray) -> np.ndarray:
+    """A family's posterior mass at its degree points spread evenly over each one's cell, onto the points of
+    ``degree_grid`` (each standing for ±DEGREE_STEP/2) in proportion to their overlap with it; a point whose cell
+    is empty (a lone point) goes to its nearest grid point."""
+    out = np.zeros(degree_grid.size)
+    edges = _edges(values)
+    half = 0.5 * DEGREE_STEP
+    for i, (v, m) in enumerate(zip(values, mass, strict=True)):
+        lo, hi = edges[i], edges[i + 1]
+        overlap = np.clip(np.minimum(hi, degree_grid + half) - np.maximum(lo, degree_grid - half), 0.0, None)
+        if hi - lo <= 1e-12 or overlap.sum() <= 0:
+            out[int(np.argmin(np.abs(degree_grid - v)))] += m
+        else:
+            out += m * overlap / overlap.sum()
+    return out
+
+
 def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
     """Looseness of ``planets`` planets (N: all), interpolated in degree between its members and the healthy
     one, with a small 1P ripple as a nuisance."""
@@ -443,19 +496,30 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
     # every planet loose: the features are the loose state's at any degree from the first member on, so the
     # grid starts there; interpolated towards the healthy member it would read a weaker change (a fit with
     # less friction) as a smaller degree, which the physics does not say
-    start = degrees[1] if planets == t.bank.gearbox.gears.planets else DEGREE_MIN
-    grid = np.arange(start, top + 1e-9, DEGREE_STEP)
-    j = np.clip(np.searchsorted(degrees, grid, side="right") - 1, 0, degrees.size - 2)
-    w = ((grid - degrees[j]) / (degrees[j + 1] - degrees[j]))[:, None, None]
+    every = planets == t.bank.gearbox.gears.planets
+    start = degrees[1] if every else DEGREE_MIN
+    grid = degree_points(start, top, DEGREE_PIECES_EVERY if every else DEGREE_PIECES)
+    # a flat prior in degree: each point weighs the cell it stands for
+    cell = _cells(grid)
+    cell_prior = cell / cell.sum()
+    # the degree acts through the clearance over the static deflections, which the gearbox's unknown contact and
+    # fit stiffnesses scale: a template degree d stands for a true degree d / σ (DEGREE_SCALE_NUISANCE); every
+    # planet loose has no degree dependence to scale
+    scales = ((1.0, 1.0),) if every else DEGREE_SCALE_NUISANCE
+    effective = np.concatenate([np.clip(grid * sigma, degrees[0], top) for sigma, _ in scales])
+    j = np.clip(np.searchsorted(degrees, effective, side="right") - 1, 0, degrees.size - 2)
+    w = ((effective - degrees[j]) / (degrees[j + 1] - degrees[j]))[:, None, None]
     lo, hi = np.array(order)[j], np.array(order)[j + 1]
     fault = (1 - w) * t.fault[lo] + w * t.fault[hi]
     path = (1 - w) * t.path[lo] + w * t.path[hi]
     bands = (1 - w) * t.bands[lo] + w * t.bands[hi]
+    scale_prior = np.concatenate([np.full(grid.size, weight) for _, weight in scales])
+    true_degree = np.tile(grid, len(scales))
     ripple = _component(t, "torque_ripple", RIPPLE_P1)
     # every planet loose leaves no k f_c lines of its own (the planets' symmetry cancels them), so the lines
     # such a gearbox shows are its pin and tooth errors': the load asymmetry is a nuisance of this family, with
     # the healthy fleet's prior (one or two loose planets draw their own asymmetry, far larger)
-    if planets == t.bank.gearbox.gears.planets:
+    if every:
         ls_member = t.meta[t.index("load_sharing")[0]]
         asym = _component(t, "load_sharing", max(ls_member["asymmetry"], 1e-6))
         s_values = np.concatenate([[0.0], np.geomspace(HEALTHY_ASYMMETRY, NUISANCE_ASYMMETRY_MAX, 7)])
@@ -469,8 +533,8 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
     for a, weight in NUISANCE_RIPPLE:
         for s_value, s_weight in zip(s_values, s_weights, strict=True):
             faults.append(_power_sum(fault, a * ripple[None], s_value * asym[None]))
-            log_prior.append(np.full(grid.size, math.log(weight * s_weight / grid.size)))
-            parameter.append(grid)
+            log_prior.append(np.log(weight * s_weight * scale_prior * np.tile(cell_prior, len(scales))))
+            parameter.append(true_degree)
     rep = len(NUISANCE_RIPPLE) * s_values.size
     return FamilyGrid(
         fault=np.concatenate(faults),
@@ -478,6 +542,7 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
         bands=np.concatenate([bands] * rep),
         log_prior=np.concatenate(log_prior),
         parameter=np.concatenate(parameter),
+        effective=np.concatenate([effective] * rep),
     )
 
 
@@ -526,6 +591,9 @@ class FamilyPosterior:
     parameter: np.ndarray | None = None  # the grid of the family's parameter
     weights: np.ndarray | None = None  # its posterior on that grid (marginal over η, nuisance, power)
     best: dict[str, Any] = field(default_factory=dict)
+    # looseness: each grid point's posterior (G,) and the template degree it reads
+    point_weights: np.ndarray | None = None
+    effective: np.ndarray | None = None
 
 
 @dataclass
@@ -548,6 +616,17 @@ class CausePosterior:
     @property
     def looseness_probability(self) -> float:
         return sum(self.probability(f) for f in ("looseness_1", "looseness_2", "looseness_all"))
+
+    def lost_contact_probability(self, from_degree: float) -> float:
+        """The probability that a loose ring has lost contact with its bore: the looseness points whose template
+        degree is at or beyond ``from_degree`` [%], the bank's plateau (the degree itself, scaled by the gearbox's
+        unknown stiffnesses, is not what decides it)."""
+        total = 0.0
+        for name in ("looseness_1", "looseness_2", "looseness_all"):
+            fam = self.families.get(name)
+            if fam is not None and fam.point_weights is not None and fam.effective is not None:
+                total += fam.probability * float(fam.point_weights[fam.effective >= from_degree - 1e-9].sum())
+        return total
 
 
 def _logsumexp(values: np.ndarray, axis: Any = None) -> np.ndarray:
@@ -607,6 +686,8 @@ def posterior(
         values, inverse = np.unique(grid.parameter, return_inverse=True)
         fam.parameter = values
         fam.weights = np.bincount(inverse, weights=within.sum(axis=(0, 2)), minlength=values.size)
+        if grid.effective is not None:
+            fam.point_weights, fam.effective = within.sum(axis=(0, 2)), grid.effective
         eta_post += fam.probability * within.sum(axis=(0, 1))
         power_post += fam.probability * within.sum(axis=(1, 2))
         p_i, g_i, e_i = np.unravel_index(int(np.argmax(stack)), stack.shape)
@@ -619,8 +700,7 @@ def posterior(
             "log_likelihood": float(per_power[p_i][name][1][g_i, e_i]),
         }
         if name.startswith("looseness"):
-            idx = np.clip(np.rint(values / DEGREE_STEP).astype(int), 0, degree_grid.size - 1)
-            np.add.at(degree_post, idx, fam.probability * fam.weights)
+            degree_post += _spread(values, fam.probability * fam.weights, degree_grid)
         score = math.log(priors[name]) + fam.best["log_likelihood"]
         if score > best_value:
             best_overall, best_value = name, score

@@ -204,7 +204,7 @@ def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: flo
         if weights.sum() > 0:
             degree = _median(grid, weights)
             lo, hi = highest_density_interval(grid, weights / weights.sum(), INTERVAL_PROBABILITY)
-            beyond = lost_contact_from is not None and degree >= lost_contact_from
+            beyond = lost_contact_from is not None and post.lost_contact_probability(lost_contact_from) >= 0.5 * p_loose
             parameter.update(
                 {
                     "degree_percent": degree,
@@ -278,7 +278,9 @@ def estimate_severity(
     median = _median(grid, mix)
     lo, hi = highest_density_interval(grid, mix, INTERVAL_PROBABILITY)
     lost_contact_from = plateau_start(primary)
-    beyond = lost_contact_from is not None and median >= lost_contact_from
+    # beyond loss of contact: more probably than not, the record shows a ring that has lost its bore (the
+    # templates' plateau), whatever degree the gearbox's own stiffnesses put that at
+    beyond = lost_contact_from is not None and post.lost_contact_probability(lost_contact_from) >= 0.5
     if beyond:
         hi = 100.0
     exceedance = _exceedance(grid, mix, thresholds)

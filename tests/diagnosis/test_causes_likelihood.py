@@ -47,3 +47,20 @@ def test_the_band_likelihood_is_the_multivariate_normal_density(observation, ban
     for g, e in zip(rng.integers(0, grid.bands.shape[0], 20), rng.integers(0, grid.bands.shape[1], 20), strict=True):
         expected = stats.multivariate_normal(mean=grid.bands[g, e], cov=cov).logpdf(obs.bands)
         assert band_term[g, e] == pytest.approx(expected, abs=1e-9)
+
+
+def test_family_degree_points_keep_the_prior_flat_on_the_answers_grid():
+    """The looseness families' degree points are uneven (fine near 0, coarse beyond; every planet loose on 5 %
+    steps): each weighs the cell it stands for, and spreading a flat family posterior onto the answer's 0.5 %
+    grid gives a flat density there, with the mass kept and nothing outside the family's range."""
+    grid = np.arange(0.0, 90.0 + 1e-9, causes.DEGREE_STEP)
+    cases = ((causes.DEGREE_MIN, 90.0, causes.DEGREE_PIECES), (10.0, 70.0, causes.DEGREE_PIECES_EVERY))
+    for start, top, pieces in cases:
+        points = causes.degree_points(start, top, pieces)
+        assert points[0] == start and points[-1] == top and np.all(np.diff(points) > 0)
+        prior = causes._cells(points) / causes._cells(points).sum()
+        spread = causes._spread(points, prior, grid)
+        assert spread.sum() == pytest.approx(1.0)
+        inner = spread[(grid > start) & (grid < top)]
+        assert np.ptp(inner) < 1e-12  # flat inside (the end points stand for half a step)
+        assert spread[(grid < start) | (grid > top)].sum() == 0.0
