@@ -45,3 +45,14 @@ def bank_12rpm(template_data_dir):
         duration_s=template_duration(12.0),
         cache=TemplateCache(template_data_dir / "templates"),
     )
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A failed test of the multi-node proofs (the ``cluster`` fixture, tests/support/cluster.py) shows the end
+    of every node's log with its failure, whatever its assertion printed."""
+    outcome = yield
+    report = outcome.get_result()
+    cluster = getattr(item, "funcargs", {}).get("cluster")
+    if report.failed and cluster is not None and hasattr(cluster, "logs"):
+        report.sections.append(("cluster node logs", cluster.logs(limit=20000)))

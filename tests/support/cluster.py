@@ -30,6 +30,8 @@ class Worker:
         self.name = name
         self.log_path = log_path
         self._log = open(log_path, "ab")
+        #: where this process's output begins: a node restarted under its name appends to the same file
+        self.log_start = self._log.tell()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "app.cli", "worker"],
             env=env,
@@ -69,9 +71,16 @@ class Worker:
             pass
         self._log.close()
 
-    def log(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors="replace")[-6000:]
+    def log(self, limit: int = 6000) -> str:
+        """The end of this process's output (not of an earlier process of the same node)."""
+        return read_log(self.log_path, self.log_start, limit)
+
+
+def read_log(path: Path, start: int = 0, limit: int = 6000) -> str:
+    """The last ``limit`` characters of log file ``path`` from byte ``start`` on."""
+    with open(path, "rb") as f:
+        f.seek(start)
+        return f.read().decode(errors="replace")[-limit:]
 
 
 class Cluster:
@@ -127,11 +136,13 @@ class Cluster:
         return worker
 
     def wait_ready(self, timeout_s: float = 120.0) -> None:
+        """Every API node answers /readyz 200 and every worker process logged "worker started" (app/jobs/worker.py
+        says when) — the current process of each: a restarted node appends to its earlier process's log."""
         for server in self.servers.values():
             server.wait_ready(self.client, timeout_s)
         deadline = time.monotonic() + timeout_s
         for worker in self.workers.values():
-            while "worker started" not in worker.log():
+            while '"message": "worker started"' not in worker.log():
                 if not worker.alive():
                     raise AssertionError(f"worker {worker.name} exited:\n{worker.log()}")
                 if time.monotonic() > deadline:
@@ -152,10 +163,10 @@ class Cluster:
                 return job
             time.sleep(0.1)
 
-    def logs(self) -> str:
-        parts = [f"--- {n}\n{s.log()}" for n, s in self.servers.items()]
-        parts += [f"--- {n}\n{w.log()}" for n, w in self.workers.items()]
-        return "\n".join(parts)
+    def logs(self, limit: int = 6000) -> str:
+        """The end of every node's log file (a restarted node's earlier processes included)."""
+        nodes = [*self.servers.items(), *self.workers.items()]
+        return "\n".join(f"--- {name} ({node.log_path})\n{read_log(node.log_path, 0, limit)}" for name, node in nodes)
 
     def close(self) -> None:
         for worker in self.workers.values():

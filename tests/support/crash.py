@@ -75,6 +75,8 @@ class Server:
         self.base_url = f"http://127.0.0.1:{self.port}"
         self.log_path = log_path
         self._log = open(log_path, "ab")
+        #: where this process's output begins (a server restarted on the same log file appends to it)
+        self.log_start = self._log.tell()
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "app.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port)],
             env=env,
@@ -141,8 +143,10 @@ class Server:
         self._log.close()
 
     def log(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors="replace")[-6000:]
+        """The end of this process's output."""
+        with open(self.log_path, "rb") as f:
+            f.seek(self.log_start)
+            return f.read().decode(errors="replace")[-6000:]
 
 
 # ---------------------------------------------------------------- the posts
