@@ -18,7 +18,9 @@ The known pitfalls of procrastinate's own bookkeeping are covered here rather th
   published, so the row gets a new one; the stalled delivery is marked failed once its worker has not beaten
   for PLANETSCOPE_LEASE_S (the workers beat every third of it);
 - a pruned worker's deliveries lose their worker (issue 1518): they count as stalled too (``worker_id`` NULL,
-  the schema's ``ON DELETE SET NULL``), and are marked failed the same way.
+  the schema's ``ON DELETE SET NULL``), and are marked failed the same way;
+- a worker pruned while alive (paused or partitioned for PLANETSCOPE_LEASE_S) is never told: its next fetch
+  fails on its missing row and stops it. :mod:`app.jobs.registration` registers it again under its own id.
 
 Completion is told to the API nodes by ``NOTIFY planetscope_jobs, '<job ids>'`` after the outcome commits;
 each API node LISTENs on one connection and still re-reads the rows it waits on every
@@ -78,7 +80,11 @@ def make_app(sqlalchemy_url: str) -> Any:
     """The procrastinate app on the service's database, with the one task."""
     from procrastinate import App, PsycopgConnector
 
+    from app.jobs.registration import JobManager
+
     app = App(connector=PsycopgConnector(conninfo=conninfo(sqlalchemy_url), min_size=1, max_size=4))
+    # before the task is made (it keeps the manager it is made with): a worker pruned while alive registers again
+    app.job_manager = JobManager(connector=app.connector)
 
     @app.task(name=TASK_NAME, queue="diagnosis")
     async def run_job(job_id: str) -> None:

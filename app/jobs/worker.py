@@ -23,6 +23,19 @@ from app.settings import Settings
 log = logging.getLogger("planetscope.worker")
 
 
+def consumer_options(lease_s: float) -> dict:
+    """The options of this node's procrastinate consumers (``App.run_worker_async``) for PLANETSCOPE_LEASE_S."""
+    return {
+        "install_signal_handlers": False,
+        "listen_notify": True,
+        "fetch_job_polling_interval": 1.0,
+        "delete_jobs": "successful",
+        # a worker is dead after PLANETSCOPE_LEASE_S without a beat, as a job row's lease (app/jobs/queue.py)
+        "update_heartbeat_interval": lease_s / 3.0,
+        "stalled_worker_timeout": lease_s,
+    }
+
+
 async def run_worker(settings: Settings) -> None:
     from app import db
     from app.jobs import queue as queue_module
@@ -39,15 +52,7 @@ async def run_worker(settings: Settings) -> None:
     for sig in (signal.SIGTERM, signal.SIGINT):
         loop.add_signal_handler(sig, stop.set)
     app = runner.queue.app
-    common = {
-        "install_signal_handlers": False,
-        "listen_notify": True,
-        "fetch_job_polling_interval": 1.0,
-        "delete_jobs": "successful",
-        # a worker is dead after PLANETSCOPE_LEASE_S without a beat, as a job row's lease (app/jobs/queue.py)
-        "update_heartbeat_interval": settings.lease_s / 3.0,
-        "stalled_worker_timeout": settings.lease_s,
-    }
+    common = consumer_options(settings.lease_s)
     consumers = [
         asyncio.create_task(
             app.run_worker_async(
