@@ -524,8 +524,7 @@ def _cmd_worker(args: argparse.Namespace) -> int:
     logs.configure(config.log_level)
     from app.jobs.worker import run_worker
 
-    asyncio.run(run_worker(config))
-    return 0
+    return asyncio.run(run_worker(config))
 
 
 def _database() -> tuple[Any, Any]:

@@ -142,19 +142,28 @@ class WorkerPool:
 
     def start(self) -> None:
         self.executor = self._new_executor()
-        self._warm = asyncio.create_task(self._warm_up(), name="pool-warm-up")
+        self._warm = asyncio.create_task(self._warm_up(time.monotonic()), name="pool-warm-up")
 
-    async def _warm_up(self) -> None:
+    async def _warm_up(self, started: float) -> None:
         """Load the compiled model in every worker before the first request (readiness waits for it)."""
         try:
-            seconds = await asyncio.gather(
+            # each worker warms in its initializer, before its first task (so does one started in place of a
+            # terminated one): the warm-up task itself takes milliseconds
+            await asyncio.gather(
                 *[asyncio.wrap_future(self.executor.schedule(tasks.warm_up)) for _ in range(self.workers)]
             )
-            log.info("worker pool warm", extra={"workers": self.workers, "seconds": max(seconds)})
+            # so the time is the pool's since its start, what readiness waited
+            log.info("worker pool warm", extra={"workers": self.workers, "seconds": time.monotonic() - started})
         except Exception:  # noqa: BLE001 - reported by /readyz
             log.exception("worker pool failed to warm up")
             return
         self.ready = True
+
+    async def wait_warm(self) -> bool:
+        """Wait for the warm-up that :meth:`start` began; whether the pool is ready."""
+        if self._warm is not None:
+            await asyncio.shield(self._warm)
+        return self.ready
 
     @property
     def broken(self) -> bool:

@@ -8,8 +8,10 @@ with the slots not reserved for diagnoses (PLANETSCOPE_RESERVED_DIAGNOSIS_WORKER
 never stands between a diagnosis and a worker. The numerical work runs in the pool's processes, never on the
 event loop, so heartbeats keep beating through a long build.
 
-SIGTERM or SIGINT: the running jobs are stopped and queued again (their next attempt runs elsewhere), the
-pool stops, the process exits 0.
+It takes deliveries once its pool is warm, and logs "worker started" when both consumers are registered in
+the queue. SIGTERM or SIGINT: the running jobs are stopped and queued again (their next attempt runs
+elsewhere), the pool stops, the process exits 0. A pool that does not warm up or a consumer that stops (its
+database gone, say) stops the node the same way, with exit status 1 for its supervisor.
 """
 
 from __future__ import annotations
@@ -36,7 +38,9 @@ def consumer_options(lease_s: float) -> dict:
     }
 
 
-async def run_worker(settings: Settings) -> None:
+async def run_worker(settings: Settings) -> int:
+    """Run the worker node until SIGTERM or SIGINT (0) or until it cannot go on (1: its pool did not warm up, or
+    a queue consumer stopped), so that a supervisor restarts it."""
     from app import db
     from app.jobs import queue as queue_module
     from app.jobs.runner import PIPELINE, JobRunner
@@ -53,36 +57,61 @@ async def run_worker(settings: Settings) -> None:
         loop.add_signal_handler(sig, stop.set)
     app = runner.queue.app
     common = consumer_options(settings.lease_s)
-    consumers = [
-        asyncio.create_task(
-            app.run_worker_async(
-                queues=["diagnosis"],
-                concurrency=PIPELINE * runner.workers,
-                name=f"{runner.node}-diagnosis",
-                **common,
-            ),
-            name="procrastinate-diagnosis",
-        ),
-        asyncio.create_task(
-            app.run_worker_async(
-                queues=["simulation", "template"],
-                concurrency=runner.background_slots,
-                name=f"{runner.node}-background",
-                **common,
-            ),
-            name="procrastinate-background",
-        ),
-    ]
-    log.info(
-        "worker started",
-        extra={"node": runner.node, "workers": runner.workers, "background_slots": runner.background_slots},
-    )
     stopper = asyncio.create_task(stop.wait())
+    consumers: list[asyncio.Task] = []
+    code = 0
     try:
-        done, _ = await asyncio.wait([stopper, *consumers], return_when=asyncio.FIRST_COMPLETED)
+        # deliveries only once the pool is warm: a delivery fetched by a cold worker waits for its warm-up (seconds)
+        # while the warm workers of other nodes could run it
+        warm = asyncio.create_task(runner.pool.wait_warm())
+        await asyncio.wait([stopper, warm], return_when=asyncio.FIRST_COMPLETED)
+        if not warm.done():
+            warm.cancel()
+            return 0
+        if not warm.result():
+            log.error("the worker pool did not warm up; the worker stops", extra={"node": runner.node})
+            return 1
+        consumers = [
+            asyncio.create_task(
+                app.run_worker_async(
+                    queues=["diagnosis"],
+                    concurrency=PIPELINE * runner.workers,
+                    name=f"{runner.node}-diagnosis",
+                    **common,
+                ),
+                name="procrastinate-diagnosis",
+            ),
+            asyncio.create_task(
+                app.run_worker_async(
+                    queues=["simulation", "template"],
+                    concurrency=runner.background_slots,
+                    name=f"{runner.node}-background",
+                    **common,
+                ),
+                name="procrastinate-background",
+            ),
+        ]
+        # started: warm, and both consumers registered in the queue (they take deliveries from now on)
+        registered = asyncio.create_task(app.job_manager.wait_registered(len(consumers)))
+        done, _ = await asyncio.wait([stopper, registered, *consumers], return_when=asyncio.FIRST_COMPLETED)
+        if registered in done:
+            log.info(
+                "worker started",
+                extra={
+                    "node": runner.node,
+                    "workers": runner.workers,
+                    "background_slots": runner.background_slots,
+                    "queue_worker_ids": registered.result(),
+                },
+            )
+            done, _ = await asyncio.wait([stopper, *consumers], return_when=asyncio.FIRST_COMPLETED)
+        else:
+            registered.cancel()
         for task in done:
-            if task is not stopper and task.exception() is not None:
-                log.error("a queue consumer stopped", exc_info=task.exception())
+            if task is not stopper:
+                code = 1
+                error = task.exception()
+                log.error("a queue consumer stopped; the worker stops", exc_info=error, extra={"node": runner.node})
     finally:
         # the work first (its rows go back to the queue, for other workers), then the consumers
         await runner.stop()
@@ -92,3 +121,4 @@ async def run_worker(settings: Settings) -> None:
         queue_module._RUNNER = None
         engine.dispose()
         log.info("worker stopped; its running jobs were put back in the queue", extra={"node": runner.node})
+    return code

@@ -17,6 +17,8 @@ import time
 from collections.abc import Awaitable, Callable
 from typing import Any
 
+import pytest
+
 from app.jobs import queue as queue_module
 from app.jobs.worker import consumer_options
 
@@ -185,6 +187,47 @@ def test_wait_registered_counts_this_process_consumers(fresh_postgres_url):
         assert queue.app.job_manager.registered == set()
 
     asyncio.run(main())
+
+
+@pytest.mark.slow  # a real worker node and its pool (about 15 s)
+def test_a_worker_node_starts_warm_and_registered_and_exits_1_when_a_consumer_stops(tmp_path, fresh_postgres_url):
+    """``planetscope worker`` logs "worker started" once its pool is warm and both consumers are registered (the
+    ids it names are the queue's rows); when a consumer stops (here its fetch fails: the deliveries' table is
+    gone) the node stops with exit status 1 for its supervisor — it exited 0, as after SIGTERM."""
+    import json
+
+    import psycopg
+
+    from tests.support.cluster import Worker
+    from tests.support.crash import server_env
+
+    env = server_env(tmp_path / "data", workers=1)
+    env.update(
+        {
+            "PLANETSCOPE_DATABASE_URL": fresh_postgres_url,
+            "PLANETSCOPE_QUEUE": "procrastinate",
+            "PLANETSCOPE_NODE_ID": "w-test",
+            "PLANETSCOPE_LEASE_S": str(LEASE_S),
+        }
+    )
+    worker = Worker("w-test", env, tmp_path / "w-test.log")
+    try:
+        deadline = time.monotonic() + 120
+        while '"message": "worker started"' not in worker.log():
+            assert worker.alive() and time.monotonic() < deadline, worker.log()
+            time.sleep(0.2)
+        lines = [json.loads(line) for line in worker.log().splitlines() if line.startswith("{")]
+        messages = [line["message"] for line in lines]
+        assert messages.index("worker pool warm") < messages.index("worker started"), messages
+        (started,) = [line for line in lines if line["message"] == "worker started"]
+        with psycopg.connect(queue_module.conninfo(fresh_postgres_url), autocommit=True) as conn:
+            registered = [r[0] for r in conn.execute("SELECT id FROM procrastinate_workers ORDER BY id")]
+            assert len(started["queue_worker_ids"]) == 2 and started["queue_worker_ids"] == registered
+            conn.execute("ALTER TABLE procrastinate_jobs RENAME TO procrastinate_jobs_gone")
+        assert worker.proc.wait(60) == 1, worker.log()
+        assert "a queue consumer stopped" in worker.log()
+    finally:
+        worker.close()
 
 
 def test_a_failed_heartbeat_does_not_stop_the_beats(fresh_postgres_url):
