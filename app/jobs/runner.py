@@ -476,6 +476,9 @@ class JobRunner:
             timeout=task_timeout(cost),
         )
         self.metrics.simulation_seconds.inc(time.perf_counter() - started)
+        if summary.get("cancelled"):
+            # the work found the cancel itself (its progress reads the row), before a heartbeat did
+            log.info("job cancelled while it ran; its work stopped", extra={"job_id": claim.id})
         self._notify(await asyncio.to_thread(self.store.simulation_done, claim, params["simulation_id"], summary))
 
     # ------------------------------------------------------------ cancel

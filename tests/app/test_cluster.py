@@ -277,14 +277,22 @@ def test_cancel_through_the_other_node(cluster):
     thread.join(30)
     assert holder["answer"].status_code == 409, holder["answer"].text
     assert holder["at"] - at < 3.0
-    # the worker's heartbeat stops the work: its lease on the row is gone (no outcome is recorded after the
-    # cancel, the row is not run again). Its log says so ("job no longer held by this node") for the workers
-    # started with the cluster; a worker restarted by the kill test above was seen not to log it (1 run in 3 on
-    # the idle machine, when the job landed there) — not yet explained, so the log is not asserted here
+    # the worker stops the work, whichever sees the cancel first: its heartbeat (the lease on the row is gone:
+    # "job no longer held by this node", the pool worker is terminated) or the work itself (its next progress
+    # reads the row: "job cancelled while it ran"). The work did not reach its end (its outputs are written
+    # there), no outcome is recorded after the cancel and the row is not run again (3 s: several heartbeats)
     time.sleep(3)
     row = job_row(cluster, job_id)
     assert row.status == "cancelled" and row.attempts == 1 and row.node_id == worker, row
     assert cluster.wait_job("api-a", job_id)["status"] == "cancelled"
+    log = cluster.workers[worker].log()
+    stopped = ("job no longer held by this node", "job cancelled while it ran")
+    assert any(job_id in line and any(s in line for s in stopped) for line in log.splitlines()), log
+    (params,) = rows(cluster, "select params from jobs where id = :id", id=job_id)[0]
+    outputs = cluster.s3.client().list_objects_v2(
+        Bucket=cluster.bucket, Prefix=f"planetscope/simulations/{params['simulation_id']}"
+    )
+    assert outputs["KeyCount"] == 0, [o["Key"] for o in outputs.get("Contents", [])]
 
 
 def test_concurrent_bank_requests_to_both_nodes_build_one_bank(cluster):
