@@ -19,6 +19,8 @@ x-planetscope: &planetscope
     PLANETSCOPE_WORKERS: "2"
   volumes:
     - keys:/keys
+  # a worker exits 1 when it cannot go on (its database gone for a moment, say) and 0 when stopped
+  restart: on-failure
   depends_on:
     postgres: {condition: service_healthy}
     bucket: {condition: service_completed_successfully}
