@@ -383,12 +383,20 @@ def band_covariance(obs: Observation) -> np.ndarray:
 
 
 def broad_log_likelihood(obs: Observation) -> float:
-    """The ``unexplained`` model: every fault line log-uniform from its floor to twice the planet-pass line,
-    every band ratio uniform within ±0.7 of anything (log)."""
+    """The ``unexplained`` model: every fault line that stands out of its noise log-uniform from its floor to
+    twice the planet-pass line, every band ratio uniform within ±0.7 of anything (log).
+
+    A line read below its floor is noise to this model as to every other (the Rayleigh density of the record's
+    noise, as :func:`rice_log_likelihood` gives for a line far below the noise): a density taken at the floor
+    instead would make a record whose lines are all below it (a noise-free healthy one) "unexplained"."""
     floor = NOISE_READ_FACTOR * obs.fault_sigma
     top = 2.0 * obs.path[0]
+    scale = NOISE_RICE_SCALE * obs.fault_sigma
+    above = obs.fault > floor
     a = np.clip(obs.fault, floor, top)
-    log_p = float(np.sum(-np.log(a) - np.log(np.log(top / floor))))
+    x = np.maximum(obs.fault, 1e-300)
+    log_p = float(np.sum((-np.log(a) - np.log(np.log(top / floor)))[above]))
+    log_p += float(np.sum((np.log(x / scale**2) - 0.5 * (x / scale) ** 2)[~above]))
     return log_p + obs.bands.size * math.log(1.0 / 1.4)
 
 

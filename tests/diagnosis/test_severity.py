@@ -166,6 +166,15 @@ def test_every_planet_loose_on_a_gearbox_as_built(records, bank_12rpm):
     assert sev.state == "watch"
 
 
+def test_a_noise_free_healthy_record_is_explained(records, bank_12rpm):
+    """The ideal healthy record without noise: every fault line sits below the numerical floor. The broad model
+    takes such lines as noise, as every family does, so the record is healthy and normal; with the broad model's
+    density taken at the floor it was 'unexplained' at P 0.999, and watch (the console's fleet showed it)."""
+    sev = _severity(records["healthy"], bank_12rpm)
+    assert sev.causes[0]["cause"] == "healthy" and sev.causes[0]["probability"] > 0.9
+    assert sev.state == "normal" and not sev.raised_by_unexplained
+
+
 def test_a_record_no_family_explains_is_watch_not_normal(records, bank_12rpm):
     """The healthy record, its envelope modulated at 5 and 7 f_c only (30 %), at 25 dB: strong k f_c lines in a
     pattern no cause of the bank makes (load sharing and looseness fall off from k = 1, 2; ripple sits at
