@@ -79,6 +79,8 @@ RIPPLE_PRIOR_SCALE = 0.04
 #: against static deflections set by contact and fit stiffnesses known to a factor of 0.7–1.4 (the perturbed
 #: world of docs/validation-field.md draws the bore contact stiffness ×0.7–1.4, the loose fit's ×0.5–2).
 DEGREE_SCALE_NUISANCE = ((0.7, 0.25), (1.0, 0.5), (1.4, 0.25))
+#: The looseness families (one, two, every planet).
+LOOSENESS_FAMILIES = ("looseness_1", "looseness_2", "looseness_all")
 #: The largest load asymmetry |S| tried as a nuisance of every-planet looseness (K_γ ≈ 1.3 with one light planet).
 NUISANCE_ASYMMETRY_MAX = 0.9
 #: 1P ripple on top of looseness (a nuisance): the amplitudes tried and their prior weights.
@@ -412,11 +414,16 @@ def _power_sum(*parts: np.ndarray) -> np.ndarray:
     return np.sqrt(sum(p**2 for p in parts))
 
 
+def _asymmetry_component(t: Templates) -> np.ndarray:
+    """Fault lines per unit of load asymmetry |S| (Eq. 106), from the load-sharing member: (E, K)."""
+    member = t.meta[t.index("load_sharing")[0]]
+    return _component(t, "load_sharing", max(member["asymmetry"], 1e-6))
+
+
 def linear_family(t: Templates, cause: str) -> FamilyGrid:
     """healthy, load_sharing or torque_ripple: the healthy member plus scaled asymmetry and ripple lines."""
     h = t.index("healthy")[0]
-    ls_member = t.meta[t.index("load_sharing")[0]]
-    asym = _component(t, "load_sharing", max(ls_member["asymmetry"], 1e-6))
+    asym = _asymmetry_component(t)
     ripple = _component(t, "torque_ripple", RIPPLE_P1)
     if cause == "healthy":
         s_values = np.linspace(0.0, HEALTHY_ASYMMETRY, 4)
@@ -478,22 +485,22 @@ def _spread(values: np.ndarray, mass: np.ndarray, degree_grid: np.ndarray) -> np
     """A family's posterior mass at its degree points spread evenly over each one's cell, onto the points of
     ``degree_grid`` (each standing for ±DEGREE_STEP/2) in proportion to their overlap with it; a point whose cell
     is empty (a lone point) goes to its nearest grid point."""
-    out = np.zeros(degree_grid.size)
     edges = _edges(values)
     half = 0.5 * DEGREE_STEP
-    for i, (v, m) in enumerate(zip(values, mass, strict=True)):
-        lo, hi = edges[i], edges[i + 1]
-        overlap = np.clip(np.minimum(hi, degree_grid + half) - np.maximum(lo, degree_grid - half), 0.0, None)
-        if hi - lo <= 1e-12 or overlap.sum() <= 0:
-            out[int(np.argmin(np.abs(degree_grid - v)))] += m
-        else:
-            out += m * overlap / overlap.sum()
-    return out
+    # overlap of each point's cell (rows) with each grid point's (columns) [%]
+    lo, hi = np.maximum(edges[:-1, None], degree_grid - half), np.minimum(edges[1:, None], degree_grid + half)
+    overlap = np.clip(hi - lo, 0.0, None)
+    total = overlap.sum(axis=1)
+    empty = total <= 1e-12
+    overlap[empty, np.argmin(np.abs(degree_grid[None, :] - values[empty, None]), axis=1)] = 1.0
+    return (mass / np.where(empty, 1.0, total)) @ overlap
 
 
 def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
     """Looseness of ``planets`` planets (N: all), interpolated in degree between its members and the healthy
-    one, with a small 1P ripple as a nuisance."""
+    one (every planet: from its first member), on the uneven DEGREE_PIECES points, with a small 1P ripple as a
+    nuisance; one or two planets also with the degree scale of DEGREE_SCALE_NUISANCE, every planet with the
+    gearbox's own load asymmetry."""
     members = t.index("looseness", planets)
     if not members:
         return None
@@ -521,15 +528,15 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
     fault = (1 - w) * t.fault[lo] + w * t.fault[hi]
     path = (1 - w) * t.path[lo] + w * t.path[hi]
     bands = (1 - w) * t.bands[lo] + w * t.bands[hi]
-    scale_prior = np.concatenate([np.full(grid.size, weight) for _, weight in scales])
+    # each point's prior: its scale's weight × its cell's share of the flat degree prior
+    point_prior = np.concatenate([weight * cell_prior for _, weight in scales])
     true_degree = np.tile(grid, len(scales))
     ripple = _component(t, "torque_ripple", RIPPLE_P1)
     # every planet loose leaves no k f_c lines of its own (the planets' symmetry cancels them), so the lines
     # such a gearbox shows are its pin and tooth errors': the load asymmetry is a nuisance of this family, with
     # the healthy fleet's prior (one or two loose planets draw their own asymmetry, far larger)
     if every:
-        ls_member = t.meta[t.index("load_sharing")[0]]
-        asym = _component(t, "load_sharing", max(ls_member["asymmetry"], 1e-6))
+        asym = _asymmetry_component(t)
         s_values = np.concatenate([[0.0], np.geomspace(HEALTHY_ASYMMETRY, NUISANCE_ASYMMETRY_MAX, 7)])
         # half-normal prior mass of each point: density × the cell it stands for (log-spaced: ∝ the value)
         cells = np.gradient(s_values)
@@ -541,7 +548,7 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
     for a, weight in NUISANCE_RIPPLE:
         for s_value, s_weight in zip(s_values, s_weights, strict=True):
             faults.append(_power_sum(fault, a * ripple[None], s_value * asym[None]))
-            log_prior.append(np.log(weight * s_weight * scale_prior * np.tile(cell_prior, len(scales))))
+            log_prior.append(np.log(weight * s_weight * point_prior))
             parameter.append(true_degree)
     rep = len(NUISANCE_RIPPLE) * s_values.size
     return FamilyGrid(
@@ -623,14 +630,14 @@ class CausePosterior:
 
     @property
     def looseness_probability(self) -> float:
-        return sum(self.probability(f) for f in ("looseness_1", "looseness_2", "looseness_all"))
+        return sum(self.probability(f) for f in LOOSENESS_FAMILIES)
 
     def lost_contact_probability(self, from_degree: float) -> float:
         """The probability that a loose ring has lost contact with its bore: the looseness points whose template
         degree is at or beyond ``from_degree`` [%], the bank's plateau (the degree itself, scaled by the gearbox's
         unknown stiffnesses, is not what decides it)."""
         total = 0.0
-        for name in ("looseness_1", "looseness_2", "looseness_all"):
+        for name in LOOSENESS_FAMILIES:
             fam = self.families.get(name)
             if fam is not None and fam.point_weights is not None and fam.effective is not None:
                 total += fam.probability * float(fam.point_weights[fam.effective >= from_degree - 1e-9].sum())
@@ -693,9 +700,10 @@ def posterior(
         grid = per_power[0][name][0]
         values, inverse = np.unique(grid.parameter, return_inverse=True)
         fam.parameter = values
-        fam.weights = np.bincount(inverse, weights=within.sum(axis=(0, 2)), minlength=values.size)
+        point_weights = within.sum(axis=(0, 2))
+        fam.weights = np.bincount(inverse, weights=point_weights, minlength=values.size)
         if grid.effective is not None:
-            fam.point_weights, fam.effective = within.sum(axis=(0, 2)), grid.effective
+            fam.point_weights, fam.effective = point_weights, grid.effective
         eta_post += fam.probability * within.sum(axis=(0, 1))
         power_post += fam.probability * within.sum(axis=(1, 2))
         p_i, g_i, e_i = np.unravel_index(int(np.argmax(stack)), stack.shape)

@@ -26,6 +26,7 @@ from .causes import (
     BAND_CHANGE_ERROR,
     BAND_CHANGE_ERROR_DEFAULT,
     CHANGE_PRIOR,
+    LOOSENESS_FAMILIES,
     NOISE_READ_FACTOR,
     NOISE_RICE_SCALE,
     PATH_LINE_MIN_SNR,
@@ -187,7 +188,7 @@ def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: flo
             lo, hi = highest_density_interval(fam.parameter, fam.weights / fam.weights.sum(), INTERVAL_PROBABILITY)
             parameter = {"ripple_1p_percent": 100 * a_median, "interval_percent": [100 * lo, 100 * hi]}
         out.append({"cause": name, "probability": fam.probability, "parameter": parameter})
-    loose = {key: post.families[key] for key in ("looseness_1", "looseness_2", "looseness_all") if key in post.families}
+    loose = {key: post.families[key] for key in LOOSENESS_FAMILIES if key in post.families}
     p_loose = sum(f.probability for f in loose.values())
     if loose:
         grid = post.degree_grid[1:]
