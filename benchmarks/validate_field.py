@@ -252,7 +252,7 @@ def record(
     """One record of a turbine [m/s²] through its path, with noise; and its static K_γ (``scale``: the
     turbine's pin and tooth errors [m], else tuned to its K_γ at the record's power).
 
-    With ``--records DIR`` a record is kept there (``.npy``, keyed by everything that made it and the model
+    With ``--records DIR`` a record is kept there (``.npz``, keyed by everything that made it and the model
     version) and read back by a later run: a change to the estimator alone is then measured on the very same
     records in a fraction of the time.
     """

@@ -20,7 +20,7 @@ from typing import Any
 import httpx
 
 from tests.support import PROJECT_ROOT
-from tests.support.crash import Server, _group_members, server_env
+from tests.support.crash import Server, _group_members, read_log, server_env
 
 
 class Worker:
@@ -74,13 +74,6 @@ class Worker:
     def log(self, limit: int = 6000) -> str:
         """The end of this process's output (not of an earlier process of the same node)."""
         return read_log(self.log_path, self.log_start, limit)
-
-
-def read_log(path: Path, start: int = 0, limit: int = 6000) -> str:
-    """The last ``limit`` characters of log file ``path`` from byte ``start`` on."""
-    with open(path, "rb") as f:
-        f.seek(start)
-        return f.read().decode(errors="replace")[-limit:]
 
 
 class Cluster:

@@ -144,9 +144,15 @@ class Server:
 
     def log(self) -> str:
         """The end of this process's output."""
-        with open(self.log_path, "rb") as f:
-            f.seek(self.log_start)
-            return f.read().decode(errors="replace")[-6000:]
+        return read_log(self.log_path, self.log_start)
+
+
+def read_log(path: Path, start: int = 0, limit: int = 6000) -> str:
+    """The last ``limit`` characters of log file ``path`` from byte ``start`` on (a node restarted on the same
+    file appends to it)."""
+    with open(path, "rb") as f:
+        f.seek(start)
+        return f.read().decode(errors="replace")[-limit:]
 
 
 # ---------------------------------------------------------------- the posts
