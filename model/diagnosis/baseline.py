@@ -269,11 +269,12 @@ class Change:
         return self.p_value < CHANGE_P
 
 
-def change(record: Reading, base: ClassBaseline, planets: int) -> Change:
-    """The record's fault lines and bands minus the baseline's (lines turned to its carrier angle first)."""
+def change(record: Reading, base: ClassBaseline, planets: int, turn: int | None = None) -> Change:
+    """The record's fault lines and bands minus the baseline's (lines turned to its carrier angle first: the
+    nearest of the N candidates, or candidate ``turn`` of :func:`_turned`)."""
     record_noise = record.noise
     orders = fault_orders(planets)
-    aligned = align(record, base.mean, orders, planets)
+    aligned = align(record, base.mean, orders, planets) if turn is None else _turned(record, orders, planets, turn)
     delta = aligned - base.mean
     spread2 = base.scatter**2 + record_noise**2
     chi2 = float(np.sum(2 * np.abs(delta) ** 2 / np.maximum(spread2, 1e-24)))

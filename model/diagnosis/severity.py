@@ -18,6 +18,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+from scipy import special
 
 from ..errors import InputError
 from . import baseline as bl
@@ -32,6 +33,7 @@ from .causes import (
     PATH_LINE_MIN_SNR,
     PLATEAU_TOLERANCE,
     CausePosterior,
+    FamilyPosterior,
     Observation,
     blend,
     observe,
@@ -380,6 +382,39 @@ def estimate_severity(
     return severity
 
 
+def _over_turns(posts: Sequence[CausePosterior], priors: dict[str, float]) -> CausePosterior:
+    """One posterior from one per candidate turn of the record's lines, the turns equally probable a priori:
+    each turn weighs by its evidence Z_j = Σ_f prior_f p(change_j | f), P(f) = Σ_j P(j) P(f | j), and the degree
+    mixture likewise."""
+    log_z = np.array(
+        [
+            float(special.logsumexp([math.log(priors[f]) + fam.log_evidence for f, fam in p.families.items()]))
+            for p in posts
+        ]
+    )
+    weight = np.exp(log_z - log_z.max())
+    weight /= weight.sum()
+
+    def mixed(name: str) -> np.ndarray:
+        return np.einsum("j,j...->...", weight, np.stack([getattr(p, name) for p in posts]))
+
+    families = {
+        name: FamilyPosterior(
+            log_evidence=float(special.logsumexp([p.families[name].log_evidence for p in posts], b=1.0 / len(posts))),
+            probability=float(sum(w * p.probability(name) for w, p in zip(weight, posts, strict=True))),
+        )
+        for name in posts[0].families
+    }
+    first = posts[0]
+    return replace(
+        first,
+        families=families,
+        degree_posterior=mixed("degree_posterior"),
+        eta_posterior=mixed("eta_posterior"),
+        goodness={**first.goodness, "turn_probabilities": weight.tolist()},
+    )
+
+
 def compare_with_baseline(
     analysis: Analysis,
     obs: Observation,
@@ -415,27 +450,39 @@ def compare_with_baseline(
         )
         return out
     base = bl.ClassBaseline.from_json(classes[record.operating_class])
+    # whether anything changed: the nearest of the N turns (the least change the record can show)
     delta = bl.change(record, base, n)
     names = tuple(k for k in obs.band_names if k in delta.bands)
-    change_obs = Observation(
-        fault=delta.lines * obs.path[0],
-        fault_sigma=delta.spread * obs.path[0] / (math.sqrt(2.0) * NOISE_RICE_SCALE),
-        path=obs.path,
-        path_sigma=obs.path_sigma,
-        bands=np.array([delta.bands[k] for k in names]),
-        # the baseline's scatter and the record's own noise on each band
-        band_sigma=np.array(
-            [math.hypot(base.bands_scatter[k], obs.band_sigma[obs.band_names.index(k)]) for k in names]
-        ),
-        band_names=names,
-        orders=obs.orders,
-        band_model_error=np.array([BAND_CHANGE_ERROR.get(k, BAND_CHANGE_ERROR_DEFAULT) for k in names]),
-    )
+
+    def observed(d: bl.Change) -> Observation:
+        return Observation(
+            fault=d.lines * obs.path[0],
+            fault_sigma=d.spread * obs.path[0] / (math.sqrt(2.0) * NOISE_RICE_SCALE),
+            path=obs.path,
+            path_sigma=obs.path_sigma,
+            bands=np.array([d.bands[k] for k in names]),
+            # the baseline's scatter and the record's own noise on each band
+            band_sigma=np.array(
+                [math.hypot(base.bands_scatter[k], obs.band_sigma[obs.band_names.index(k)]) for k in names]
+            ),
+            band_names=names,
+            orders=obs.orders,
+            band_model_error=np.array([BAND_CHANGE_ERROR.get(k, BAND_CHANGE_ERROR_DEFAULT) for k in names]),
+        )
+
     # the bands the baseline holds may be fewer than the record's (a band at the noise floor in its period):
     # the templates are compared in the same bands as the change
     keep = [obs.band_names.index(k) for k in names]
     templates = [(power, replace(t, bands=t.bands[..., keep])) for power, t in templates]
-    post = posterior(change_obs, templates, priors=CHANGE_PRIOR, relative_bands=True)
+    # the record's carrier angle is known to 1/N rev only (the N f_c line's phase), so each of the N turns of its
+    # lines onto the baseline's is a candidate, weighed by its evidence; the nearest turn alone reads a large
+    # change (a loose planet on a turbine with its own asymmetry and 1P ripple) as a smaller one of another shape
+    # (docs/severity-notes.md § Baselines)
+    posts = [
+        posterior(observed(bl.change(record, base, n, turn=j)), templates, priors=CHANGE_PRIOR, relative_bands=True)
+        for j in range(n)
+    ]
+    post = _over_turns(posts, CHANGE_PRIOR)
     grid, mix = post.degree_grid, post.degree_posterior
     median = _median(grid, mix)
     lo, hi = highest_density_interval(grid, mix, INTERVAL_PROBABILITY)
@@ -465,6 +512,7 @@ def compare_with_baseline(
         records=len(base.diagnosis_ids),
         change_causes=causes,
         looseness_probability=post.looseness_probability,
+        turn_probabilities=post.goodness["turn_probabilities"],
         _grid=grid,
         _posterior=mix,
     )

@@ -187,3 +187,31 @@ def test_a_significant_change_does_not_clear_what_the_record_raises(turbine, ban
     monkeypatch.setattr(severity_module, "compare_with_baseline", change_read_as(False))
     cleared = estimate_severity(analysis, bank_12rpm, baseline=_baseline_doc(classes))
     assert cleared.state == "normal" and not cleared.baseline.get("kept_by_record")
+
+
+RIPPLE_1P = {"p1": 0.04, "p1_phase_rad": 1.0}
+
+
+def test_a_loose_planet_is_sized_by_its_change_whichever_planet_it_is(bank_12rpm):
+    """On a turbine with its own asymmetry (K_γ = 1.25) and a 4 % 1P ripple, planet 1, 2 or 3 loose at 35 %:
+    each change is looseness, sized within 10 points of 35 % with an interval holding it. Without a keyphasor
+    the record's lines are turned onto the baseline's only to 1/N rev, so the N turns are weighed by their
+    evidence: the nearest turn alone read planet 2's change as 9 % [0, 69.5] (a loose planet passed for a
+    smaller change of another shape)."""
+    powers = sorted(set(BASE_POWERS))
+    sims = {
+        p: simulate(TURBINE, power_kw=p, duration_s=30.0, torque_ripple=RIPPLE_1P).sensor_acceleration for p in powers
+    }
+    base = [_result(_noisy(sims[p], 20.0, 10 + i), p) for i, p in enumerate(BASE_POWERS)]
+    doc = _baseline_doc(bl.build(_readings(base), 3))
+    for planet in (1, 2, 3):
+        x = simulate(TURBINE, power_kw=2000.0, faults={planet: 35.0}, duration_s=30.0, torque_ripple=RIPPLE_1P)
+        _, analysis = _result(_noisy(x.sensor_acceleration, 20.0, 40 + planet), 2000.0)
+        sev = estimate_severity(analysis, bank_12rpm, baseline=doc)
+        change = sev.baseline["change"]
+        lo, hi = change["interval_percent"]
+        assert sev.baseline["looseness_probability"] > 0.9, planet
+        assert change["degree_percent"] == pytest.approx(35.0, abs=10.0), planet
+        assert lo <= 35.0 <= hi, planet
+        assert sev.state != "normal", planet
+        assert len(sev.baseline.get("turn_probabilities", [])) == 3
