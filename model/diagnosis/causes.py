@@ -76,9 +76,11 @@ MAX_RIPPLE = 0.2
 #: per cent of the mean torque).
 RIPPLE_PRIOR_SCALE = 0.04
 #: How far the gearbox's degree scale may be from the templates' (factor, prior weight): the clearance acts
-#: against static deflections set by contact and fit stiffnesses known to a factor of 0.7–1.4 (the perturbed
-#: world of docs/validation-field.md draws the bore contact stiffness ×0.7–1.4, the loose fit's ×0.5–2).
-DEGREE_SCALE_NUISANCE = ((0.7, 0.25), (1.0, 0.5), (1.4, 0.25))
+#: against static deflections set by the bore contact stiffness (known to ×0.7–1.4) in series with the loose
+#: fit's (×0.5–2), so the scale spans about ×0.6–1.6; five log-spaced factors with weights of a discretised
+#: log-normal (σ ≈ 0.3). Three factors (0.7, 1, 1.4) left a loose planet at half power read 20–35 points low
+#: with an interval that stopped short of the truth (docs/severity-notes.md § Degree scale).
+DEGREE_SCALE_NUISANCE = ((0.6, 0.15), (0.8, 0.2), (1.0, 0.3), (1.25, 0.2), (1.6, 0.15))
 #: The looseness families (one, two, every planet).
 LOOSENESS_FAMILIES = ("looseness_1", "looseness_2", "looseness_all")
 #: The largest load asymmetry |S| tried as a nuisance of every-planet looseness (K_γ ≈ 1.3 with one light planet).
