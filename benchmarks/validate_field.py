@@ -340,6 +340,8 @@ def verdict(x: np.ndarray, power_kw: float | None, baseline: dict[str, Any] | No
         "p_unexplained": by_cause.get("unexplained", {}).get("probability", 0.0),
         "planets": loose.get("loose_planets"),
         "beyond": s.beyond_loss_of_contact,
+        # no family explains the record: its degree is not known (interval 0–100 %)
+        "degree_known": not s.raised_by_unexplained,
         "power_estimate_kw": s.power.get("estimate_kw"),
         # the posterior mass at or above each state boundary (the degree mixture, all causes)
         "p_watch": _exceedance(s, 20.0),
@@ -559,7 +561,10 @@ def single_report(rows: list[dict[str, Any]]) -> tuple[str, list[list[str]]]:
         normal_big = sum(r[mode]["state"] == "normal" for r in big)
         errs = [abs(r[mode]["degree"] - r["degree_true"]) for r in equal]
         mae = float(np.mean(errs)) if errs else float("nan")
-        cov = [covers(r[mode], r["degree_true"]) for r in equal]
+        # a record no family explains has no degree estimate (its interval is the whole range): left out of the
+        # coverage, which scores 90 % intervals, and counted beside it
+        known = [r for r in equal if r[mode].get("degree_known", True)]
+        cov = [covers(r[mode], r["degree_true"]) for r in known]
         c = sum(cov) / len(cov) if cov else float("nan")
         # the cause is distinguishable where the lines stand out of every asymmetry a healthy gearbox makes:
         # healthy records and looseness from 20 % (docs/severity-notes.md: below it, K_γ 1.3 makes as much)
@@ -595,7 +600,8 @@ def single_report(rows: list[dict[str, Any]]) -> tuple[str, list[list[str]]]:
             ],
             [
                 f"90 % intervals cover the truth 85–95 % — {label}",
-                f"{100 * c:.1f} % ± {100 * binomial_band(len(cov), c):.1f} (n = {len(cov)})",
+                f"{100 * c:.1f} % ± {100 * binomial_band(len(cov), c):.1f} (n = {len(cov)}; "
+                f"{len(equal) - len(known)} unexplained, degree not known, left out)",
                 "met" if 0.85 <= c <= 0.95 else "**not met**",
             ],
             [

@@ -170,8 +170,9 @@ def evidence_sentences(
     if severity.raised_by_unexplained:
         ev.append(
             f"No family of the bank explains this record (probability {post.probability('unexplained'):.2f} that "
-            f"none does): watch, not normal, because the record does not show a healthy gearbox either. Check the "
-            f"gearbox parameters, the operating point and the sensor."
+            f"none does): watch, not normal, because the record does not show a healthy gearbox either, and its "
+            f"degree is not known (interval 0–100 %). Check the gearbox parameters, the operating point and the "
+            f"sensor."
         )
     ev.append(f"State {severity.state} with probability {severity.confidence:.2f}.")
     planet = severity.planet

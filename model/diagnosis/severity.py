@@ -300,8 +300,10 @@ def estimate_severity(
     unexplained = post.probability("unexplained")
     raised_by_unexplained = state == "normal" and unexplained >= UNEXPLAINED_WATCH_PROBABILITY
     if raised_by_unexplained:
-        # the state rests on the record fitting no family, not on its degree: its confidence is that probability
+        # the state rests on the record fitting no family, not on its degree: its confidence is that probability;
+        # and the degree is not known (the broad model says nothing of it), so the interval is the whole range
         state, confidence = "watch", unexplained
+        lo, hi = 0.0, 100.0
     causes = causes_list(post, primary, lost_contact_from)
     power = {
         "given": power_given,

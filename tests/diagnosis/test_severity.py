@@ -178,8 +178,9 @@ def test_a_noise_free_healthy_record_is_explained(records, bank_12rpm):
 def test_a_record_no_family_explains_is_watch_not_normal(records, bank_12rpm):
     """The healthy record, its envelope modulated at 5 and 7 f_c only (30 %), at 25 dB: strong k f_c lines in a
     pattern no cause of the bank makes (load sharing and looseness fall off from k = 1, 2; ripple sits at
-    3m ± 1 around its f_c). The answer is ``unexplained`` and the state watch, not normal, saying why; the same
-    record unmodulated stays normal."""
+    3m ± 1 around its f_c). The answer is ``unexplained`` and the state watch, not normal, saying why, and the
+    degree is not known: its interval is the whole range (the other families' mass at 0 made it 0–0 %, a claim the
+    record does not support); the same record unmodulated stays normal with a tight interval."""
     x = records["healthy"]
     t = np.arange(x.size) / FS
     f_c = 12.0 / 60.0
@@ -188,8 +189,11 @@ def test_a_record_no_family_explains_is_watch_not_normal(records, bank_12rpm):
     assert sev.causes[0]["cause"] == "unexplained" and sev.causes[0]["probability"] >= 0.5
     assert sev.state == "watch" and sev.raised_by_unexplained
     assert any("No family of the bank explains this record" in sentence for sentence in sev.evidence)
+    assert sev.interval_percent == (0.0, 100.0)
+    assert any("degree is not known" in sentence for sentence in sev.evidence)
     plain = _severity(_with_noise(x, 25.0, 7), bank_12rpm)
     assert plain.state == "normal" and not plain.raised_by_unexplained
+    assert plain.interval_percent[1] <= 5.0
 
 
 def test_beyond_loss_of_contact_is_said(records, bank_12rpm):
