@@ -798,6 +798,81 @@ def baseline_report(turbines: list[dict[str, Any]]) -> tuple[str, list[list[str]
     return text, goals
 
 
+_PLANETS = {"1": "one planet", "2": "two planets", "all": "every planet"}
+
+
+def shortfall_report(rows: list[dict[str, Any]], turbines: list[dict[str, Any]]) -> str:
+    """Why the goals that are not met are not, from the cases themselves (power given unless said)."""
+    out = []
+    equal = [r for r in rows if r["faults"] and r["kind"] != "two unequal"]
+    # the groups one record leaves without a degree (docs/severity-notes.md § How the verdicts hold outside)
+    saturated = [r for r in equal if r["kind"] == "one" and r["degree_true"] >= 50.0 and r["power_kw"] < 0.6 * RATED_KW]
+    every_high = [r for r in equal if r["kind"] == "all" and r["degree_true"] >= 50.0]
+    rest = [r for r in equal if r not in saturated and r not in every_high]
+
+    def mae(cell: list[dict[str, Any]]) -> str:
+        errs = [abs(r["given"]["degree"] - r["degree_true"]) for r in cell]
+        return f"{np.mean(errs):.1f} (n = {len(cell)})" if cell else "–"
+
+    out.append(
+        f"- **MAE.** Two groups the physics leaves without a degree: one planet 50–70 % loose at half power, MAE "
+        f"{mae(saturated)} "
+        "(at 1000 kW its lines stop growing from about 40 %, so every degree above reads alike), and every planet "
+        f"50–70 % loose, MAE {mae(every_high)} (every-planet looseness changes the features by the same at any "
+        f"degree from 10 %: the interval spans the family's range and its median sits near the middle); one record "
+        f"cannot do better there. The other records: MAE {mae(rest)}, over the goal too: under the perturbed "
+        "contact constants the degree's own scale is known to ×0.6–1.6 only, and where a competing cause keeps part "
+        "of the probability the median moves towards 0."
+    )
+    for mode, label in (("given", "with the power given"), ("unknown", "without the power")):
+        known = [r for r in equal if r[mode].get("degree_known", True)]
+        if not known:
+            continue
+        c = sum(covers(r[mode], r["degree_true"]) for r in known) / len(known)
+        if c > 0.95:
+            out.append(
+                f"- **Intervals {label}** cover {100 * c:.1f} %, more than 95 %: they carry the power's "
+                "uncertainty and the degree scale's together and are wider than they need be (conservative, "
+                f"within ±{100 * binomial_band(len(known), c):.1f} of the goal's edge)."
+            )
+        elif c < 0.85:
+            out.append(f"- **Intervals {label}** cover {100 * c:.1f} %, under 85 %: too narrow.")
+    healthy = [r for r in rows if r["kind"] == "healthy"]
+    watched = [r for r in healthy if r["given"]["state"] != "normal"]
+    if len(watched) > 0.05 * len(healthy):
+        cases = ", ".join(
+            f"K_γ {r['k_gamma']:.2f} read as {_PLANETS.get(r['given']['planets'], 'some planets')} loose "
+            f"(P {r['given']['p_loose']:.2f})"
+            for r in watched
+        )
+        out.append(
+            f"- **Healthy called watch** {len(watched)} of {len(healthy)}: {cases}. A light planet's k f_c lines "
+            'have a loose planet\'s shape (docs/causes-exploration.md, "A light planet or a loose one"): one '
+            "record cannot tell them apart beyond the priors; every planet loose is read from the bands, which a path "
+            "resonance inside one can move."
+        )
+    later = [v for t in turbines for v in t.get("later", []) if v["degree_true"] >= 20.0 and "baseline" in v]
+    missed = [v for v in later if v["state"] == "normal"]
+    if missed and len(missed) > 0.05 * len(later):
+        parts = []
+        for v in missed:
+            b = v["baseline"]
+            planets = "every planet" if len(v["faults"]) == N else ("one planet", "two planets")[len(v["faults"]) - 1]
+            why = (
+                "its change within the baseline's scatter"
+                if not b["significant"]
+                else f"a significant change read as {b['change']:.0f} % (its shape unlike the nominal templates')"
+            )
+            parts.append(f"{planets} {v['degree_true']:.0f} % loose: {why}")
+        out.append(
+            f"- **With a baseline**, {len(missed)} of {len(later)} loose records stay normal: "
+            + "; ".join(parts)
+            + ". The change is weighed with the nominal templates' shapes; a loose planet's change on a turbine "
+            "whose own constants differ can look like a ripple change or a small one."
+        )
+    return "\n".join(out) + "\n" if out else "Every goal is met.\n"
+
+
 def _git() -> str:
     """The commit, and whether the model or this script differed from it (a run of uncommitted code says so)."""
     try:
@@ -907,6 +982,9 @@ the table's K_γ is the one reached. 90 % intervals; thresholds watch 20 %, alar
 
 {_table(["goal", "measured", ""], single_goals + base_goals)}
 
+### What is not met, and why
+
+{shortfall_report(rows, done)}
 "Distinguishable" counts healthy records and equal-degree looseness from 20 %: below 20 % a single
 record's fault lines are no larger than those a K_γ 1.3 gearbox makes, and the table below shows
 how those records are called. Records with two planets at unequal degrees are scored against the
