@@ -337,6 +337,11 @@ class FamilyGrid:
     parameter: np.ndarray  # (G,) the family's parameter at each point (degree, |S|, a_1)
     # looseness: the template degree each point reads (its degree on the templates' scale, DEGREE_SCALE_NUISANCE)
     effective: np.ndarray | None = None
+    # looseness with the degree-scale nuisance: the likelihood depends on a point's template degree alone, so it is
+    # computed on ``base`` (one row per nuisance copy and template degree) and interpolated linearly in template
+    # degree onto the points: point g reads (1 − w_g) ll[lo_g] + w_g ll[lo_g + 1] (``base_index`` = (lo, w))
+    base: FamilyGrid | None = None
+    base_index: tuple | None = None
 
 
 def _log_gain(obs: Observation, path: np.ndarray) -> np.ndarray:
@@ -351,6 +356,10 @@ def _log_gain(obs: Observation, path: np.ndarray) -> np.ndarray:
 
 def grid_log_likelihood(obs: Observation, grid: FamilyGrid, common: float = MODEL_ERROR_COMMON) -> np.ndarray:
     """log p(record | point, η) for every point of a family grid, shape (G, E)."""
+    if grid.base is not None and grid.base_index is not None:
+        lo, w = grid.base_index
+        ll = grid_log_likelihood(obs, grid.base, common)
+        return (1.0 - w)[:, None] * ll[lo] + w[:, None] * ll[lo + 1]
     g, e, k = grid.fault.shape
     log_gain = _log_gain(obs, grid.path)
     expected = np.exp(log_gain)[..., None] * grid.fault
@@ -553,7 +562,7 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
             log_prior.append(np.log(weight * s_weight * point_prior))
             parameter.append(true_degree)
     rep = len(NUISANCE_RIPPLE) * s_values.size
-    return FamilyGrid(
+    out = FamilyGrid(
         fault=np.concatenate(faults),
         path=np.concatenate([path] * rep),
         bands=np.concatenate([bands] * rep),
@@ -561,6 +570,30 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
         parameter=np.concatenate(parameter),
         effective=np.concatenate([effective] * rep),
     )
+    if len(scales) > 1:
+        # the likelihood on the template degrees alone (the scale only relabels them): the points' template
+        # degrees interpolated between the unscaled points, the two ends and the healthy member
+        at = np.unique(np.concatenate([[degrees[0]], np.clip(grid, degrees[0], top), [top]]))
+        jb = np.clip(np.searchsorted(degrees, at, side="right") - 1, 0, degrees.size - 2)
+        wb = ((at - degrees[jb]) / (degrees[jb + 1] - degrees[jb]))[:, None, None]
+        lo_b, hi_b = np.array(order)[jb], np.array(order)[jb + 1]
+        fault_b = (1 - wb) * t.fault[lo_b] + wb * t.fault[hi_b]
+        path_b = (1 - wb) * t.path[lo_b] + wb * t.path[hi_b]
+        bands_b = (1 - wb) * t.bands[lo_b] + wb * t.bands[hi_b]
+        # in the order of the points' copies: ripple outer, asymmetry inner
+        faults_b = [_power_sum(fault_b, a * ripple[None], v * asym[None]) for a, _ in NUISANCE_RIPPLE for v in s_values]
+        out.base = FamilyGrid(
+            fault=np.concatenate(faults_b),
+            path=np.concatenate([path_b] * rep),
+            bands=np.concatenate([bands_b] * rep),
+            log_prior=np.zeros(rep * at.size),
+            parameter=np.tile(at, rep),
+        )
+        k = np.clip(np.searchsorted(at, effective, side="right") - 1, 0, at.size - 2)
+        w_at = np.clip((effective - at[k]) / (at[k + 1] - at[k]), 0.0, 1.0)
+        copy = np.repeat(np.arange(rep), effective.size)
+        out.base_index = (copy * at.size + np.tile(k, rep), np.tile(w_at, rep))
+    return out
 
 
 #: The families of a change since a baseline, and their priors: a turbine that was healthy mostly stays so;
@@ -597,6 +630,8 @@ def _families(t: Templates, relative_bands: bool) -> dict[str, FamilyGrid]:
         healthy = t.bands[t.index("healthy")[0]]
         for grid in out.values():
             grid.bands = grid.bands - healthy[None]
+            if grid.base is not None:
+                grid.base.bands = grid.base.bands - healthy[None]
     return out
 
 

@@ -38,7 +38,8 @@ def test_the_band_likelihood_is_the_multivariate_normal_density(observation, ban
     """The grid's band term against scipy's multivariate normal, point by point: the line and shape terms are the
     same with the bands on or off, so the difference is the band term alone."""
     obs = observation
-    grid = causes.families(causes.templates_of(bank_12rpm, obs))["looseness_1"]
+    # each point's own likelihood, not the one interpolated from the template degrees (tested below)
+    grid = replace(causes.families(causes.templates_of(bank_12rpm, obs))["looseness_1"], base=None, base_index=None)
     no_bands = replace(obs, bands=np.zeros(0), band_sigma=np.zeros(0), band_names=(), band_model_error=np.zeros(0))
     grid_no_bands = replace(grid, bands=grid.bands[..., :0])
     band_term = causes.grid_log_likelihood(obs, grid) - causes.grid_log_likelihood(no_bands, grid_no_bands)
@@ -64,3 +65,29 @@ def test_family_degree_points_keep_the_prior_flat_on_the_answers_grid():
         inner = spread[(grid > start) & (grid < top)]
         assert np.ptp(inner) < 1e-12  # flat inside (the end points stand for half a step)
         assert spread[(grid < start) | (grid > top)].sum() == 0.0
+
+
+def test_the_looseness_likelihood_interpolated_from_template_degrees_is_each_points_own(observation, bank_12rpm):
+    """With the degree-scale nuisance, the one-planet family's points repeat each template degree up to five times
+    (and the ripple and asymmetry copies): its likelihood is computed once per template degree and interpolated
+    linearly onto the points. Against each point's own, over every point that holds posterior mass (within
+    20 nats of the best): within 0.5 nats (the template degrees are 0.5–2 % apart), and the family's degree
+    posterior moves by less than a point; the index of a point into the base (copy and degree) is checked by
+    the bulk (a wrong copy or an off-by-one moves whole regions by tens of nats)."""
+    obs = observation
+    grid = causes.families(causes.templates_of(bank_12rpm, obs))["looseness_1"]
+    assert grid.base is not None and grid.base.fault.shape[0] * 3 < grid.fault.shape[0]
+    direct = replace(grid, base=None, base_index=None)
+    fast, own = causes.grid_log_likelihood(obs, grid), causes.grid_log_likelihood(obs, direct)
+    held = own > own.max() - 20.0
+    assert held.sum() > 50
+    assert np.abs(fast - own)[held].max() < 0.5
+
+    def median_degree(ll):
+        post = np.exp(ll + grid.log_prior[:, None] - (ll + grid.log_prior[:, None]).max()).sum(axis=1)
+        order = np.argsort(grid.parameter)
+        cdf = np.cumsum(post[order]) / post.sum()
+        return grid.parameter[order][np.searchsorted(cdf, 0.5)]
+
+    assert median_degree(fast) == pytest.approx(median_degree(own), abs=1.0)
+    assert median_degree(own) == pytest.approx(40.0, abs=10.0)  # the record is 40 % loose
