@@ -6,8 +6,9 @@ given), on records of the field validation's perturbed world.
 Six loose records (the validation's first one-planet cases) are prepared once; ``finish`` runs on each,
 first to warm the banks' derived grids, then ``--repeat`` times; the best mean per record is printed as
 CPU time (``time.process_time``), which a shared machine disturbs less than wall time. The banks are the
-validation's four (built into ``--cache`` if missing, a minute or two on 2 cores). Run it on two trees to
-compare them.
+validation's four (built into ``--cache`` if missing, a minute or two on 2 cores). Then the same with a
+baseline: the validation's turbine 0, its baseline from its five healthy records, its six later records (power
+given, one bank), ``finish`` without and with the baseline. Run it on two trees to compare them.
 """
 
 from __future__ import annotations
@@ -53,7 +54,50 @@ def main() -> int:
         f"finish, four banks, power not given: {min(means) * 1e3:.1f} ms CPU per record (best of {args.repeat}, "
         f"{len(prepared)} records); Python {platform.python_version()}, numpy {np.__version__}"
     )
+    alone, against = _with_baseline(args.repeat)
+    print(
+        f"finish, one bank, power given, the validation's turbine 0 (its six later records): {alone * 1e3:.1f} ms "
+        f"alone, {against * 1e3:.1f} ms against its baseline (the change weighed at each of the N turns)"
+    )
     return 0
+
+
+def _with_baseline(repeat: int) -> tuple[float, float]:
+    """Best mean CPU time [s] of ``finish`` per record without and with the turbine's baseline."""
+    from benchmarks import validate_field as vf
+    from model.diagnosis import baseline as bl
+    from model.diagnosis.chain import finish, prepare
+
+    job = vf.turbine_jobs(False)[0]
+    rng = np.random.default_rng([job["seed"], 2, job["index"]])
+    world = vf.draw_world(rng, vf.K_GAMMA_HEALTHY)
+    _, _, scale = vf.with_errors(vf.perturbed_gearbox(world), world, sum(vf.BASELINE_POWER) / 2)
+    readings = []
+    for i in range(bl.MIN_RECORDS):
+        rec = vf.draw_record(rng, world, vf.BASELINE_POWER)
+        x, _ = vf.record(world, rec, {}, scale)
+        features = prepare(x, vf.FS_HZ, vf.NOMINAL, speed_rpm=vf.SPEED_RPM, power_kw=rec["power_kw"]).analysis.features
+        result = {"features": features, "operating_point": {"speed_rpm": vf.SPEED_RPM, "power_kw": rec["power_kw"]}}
+        readings.append(bl.reading(f"b{i}", result, vf.N, vf.SPEED_RPM, vf.RATED_KW))
+    doc = {"id": "bl", "classes": {k: v.to_json() for k, v in bl.build(readings, vf.N).items()}, "history": []}
+    cases = []
+    for faults in job["later"]:
+        rec = vf.draw_record(rng, world, vf.BASELINE_POWER)
+        x, _ = vf.record(world, rec, {int(k): float(v) for k, v in faults.items()}, scale)
+        p = prepare(x, vf.FS_HZ, vf.NOMINAL, speed_rpm=vf.SPEED_RPM, power_kw=rec["power_kw"])
+        cases.append((p, vf._banks(p)))
+    out = []
+    for baseline in (None, doc):
+        for p, b in cases:
+            finish(p, b, baseline=baseline)
+        means = []
+        for _ in range(repeat):
+            started = time.process_time()
+            for p, b in cases:
+                finish(p, b, baseline=baseline)
+            means.append((time.process_time() - started) / len(cases))
+        out.append(min(means))
+    return out[0], out[1]
 
 
 if __name__ == "__main__":
