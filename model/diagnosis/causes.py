@@ -78,7 +78,7 @@ RIPPLE_PRIOR_SCALE = 0.04
 #: How far the gearbox's degree scale may be from the templates' (factor, prior weight): the clearance acts
 #: against static deflections set by the bore contact stiffness (known to ×0.7–1.4) in series with the loose
 #: fit's (×0.5–2), so the scale spans about ×0.6–1.6; five log-spaced factors with weights of a discretised
-#: log-normal (σ ≈ 0.3). Three factors (0.7, 1, 1.4) left a loose planet at half power read 20–35 points low
+#: log-normal (σ_ln ≈ 0.4). Three factors (0.7, 1, 1.4) left a loose planet at half power read 20–35 points low
 #: with an interval that stopped short of the truth (docs/severity-notes.md § Degree scale).
 DEGREE_SCALE_NUISANCE = ((0.6, 0.15), (0.8, 0.2), (1.0, 0.3), (1.25, 0.2), (1.6, 0.15))
 #: The looseness families (one, two, every planet).
@@ -339,7 +339,9 @@ class FamilyGrid:
     effective: np.ndarray | None = None
     # looseness with the degree-scale nuisance: the likelihood depends on a point's template degree alone, so it is
     # computed on ``base`` (one row per nuisance copy and template degree) and interpolated linearly in template
-    # degree onto the points: point g reads (1 − w_g) ll[lo_g] + w_g ll[lo_g + 1] (``base_index`` = (lo, w))
+    # degree onto the points: point g reads (1 − w_g) ll[lo_g] + w_g ll[lo_g + 1] (``base_index`` = (lo, w)).
+    # While ``base`` is set the likelihood ignores this grid's own fault/path/bands: a copy with other arrays
+    # (dataclasses.replace) must clear ``base`` and ``base_index``
     base: FamilyGrid | None = None
     base_index: tuple | None = None
 
@@ -507,6 +509,17 @@ def _spread(values: np.ndarray, mass: np.ndarray, degree_grid: np.ndarray) -> np
     return (mass / np.where(empty, 1.0, total)) @ overlap
 
 
+def _interpolated(
+    t: Templates, order: Sequence[int], degrees: np.ndarray, at: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Fault lines, path lines and bands at the template degrees ``at`` [%], linear between the members
+    ``order`` whose degrees are ``degrees`` (ascending, the healthy member's 0 first): each (len(at), E, ·)."""
+    j = np.clip(np.searchsorted(degrees, at, side="right") - 1, 0, degrees.size - 2)
+    w = ((at - degrees[j]) / (degrees[j + 1] - degrees[j]))[:, None, None]
+    lo, hi = np.array(order)[j], np.array(order)[j + 1]
+    return tuple((1 - w) * getattr(t, name)[lo] + w * getattr(t, name)[hi] for name in ("fault", "path", "bands"))
+
+
 def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
     """Looseness of ``planets`` planets (N: all), interpolated in degree between its members and the healthy
     one (every planet: from its first member), on the uneven DEGREE_PIECES points, with a small 1P ripple as a
@@ -533,12 +546,7 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
     # planet loose has no degree dependence to scale
     scales = ((1.0, 1.0),) if every else DEGREE_SCALE_NUISANCE
     effective = np.concatenate([np.clip(grid * sigma, degrees[0], top) for sigma, _ in scales])
-    j = np.clip(np.searchsorted(degrees, effective, side="right") - 1, 0, degrees.size - 2)
-    w = ((effective - degrees[j]) / (degrees[j + 1] - degrees[j]))[:, None, None]
-    lo, hi = np.array(order)[j], np.array(order)[j + 1]
-    fault = (1 - w) * t.fault[lo] + w * t.fault[hi]
-    path = (1 - w) * t.path[lo] + w * t.path[hi]
-    bands = (1 - w) * t.bands[lo] + w * t.bands[hi]
+    fault, path, bands = _interpolated(t, order, degrees, effective)
     # each point's prior: its scale's weight × its cell's share of the flat degree prior
     point_prior = np.concatenate([weight * cell_prior for _, weight in scales])
     true_degree = np.tile(grid, len(scales))
@@ -572,14 +580,10 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
     )
     if len(scales) > 1:
         # the likelihood on the template degrees alone (the scale only relabels them): the points' template
-        # degrees interpolated between the unscaled points, the two ends and the healthy member
-        at = np.unique(np.concatenate([[degrees[0]], np.clip(grid, degrees[0], top), [top]]))
-        jb = np.clip(np.searchsorted(degrees, at, side="right") - 1, 0, degrees.size - 2)
-        wb = ((at - degrees[jb]) / (degrees[jb + 1] - degrees[jb]))[:, None, None]
-        lo_b, hi_b = np.array(order)[jb], np.array(order)[jb + 1]
-        fault_b = (1 - wb) * t.fault[lo_b] + wb * t.fault[hi_b]
-        path_b = (1 - wb) * t.path[lo_b] + wb * t.path[hi_b]
-        bands_b = (1 - wb) * t.bands[lo_b] + wb * t.bands[hi_b]
+        # degrees interpolated between the unscaled points and the members (the healthy one and both ends
+        # included: the templates are linear between members, so every kink is a node)
+        at = np.unique(np.concatenate([degrees, np.clip(grid, degrees[0], top)]))
+        fault_b, path_b, bands_b = _interpolated(t, order, degrees, at)
         # in the order of the points' copies: ripple outer, asymmetry inner
         faults_b = [_power_sum(fault_b, a * ripple[None], v * asym[None]) for a, _ in NUISANCE_RIPPLE for v in s_values]
         out.base = FamilyGrid(
