@@ -167,7 +167,14 @@ def evidence_sentences(
             f"probability {severity.exceedance['watch']:.2f}: watch, for a closer look (a later record, the "
             f"turbine's baseline) before the fault has time to grow."
         )
-    if severity.raised_by_unexplained:
+    if severity.raised_by_unexplained and base and base.get("covered"):
+        # the state follows the change since the baseline; the record alone fits no family
+        ev.append(
+            f"No family of the bank explains this record alone (probability {post.probability('unexplained'):.2f} "
+            f"that none does), so its own degree is not known (interval 0–100 %); the state follows its change since "
+            f"the baseline."
+        )
+    elif severity.raised_by_unexplained:
         ev.append(
             f"No family of the bank explains this record (probability {post.probability('unexplained'):.2f} that "
             f"none does): watch, not normal, because the record does not show a healthy gearbox either, and its "

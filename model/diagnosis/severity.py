@@ -384,10 +384,11 @@ def estimate_severity(
     return severity
 
 
-def _over_turns(posts: Sequence[CausePosterior], priors: dict[str, float]) -> CausePosterior:
+def _over_turns(posts: Sequence[CausePosterior], priors: dict[str, float]) -> tuple[CausePosterior, np.ndarray]:
     """One posterior from one per candidate turn of the record's lines, the turns equally probable a priori:
-    each turn weighs by its evidence Z_j = Σ_f prior_f p(change_j | f), P(f) = Σ_j P(j) P(f | j), and the degree
-    mixture likewise."""
+    each turn weighs by its evidence Z_j = Σ_f prior_f p(change_j | f), P(f) = Σ_j P(j) P(f | j), and the degree,
+    η and power mixtures likewise; and the turns' probabilities P(j). Of the families only ``log_evidence`` (the
+    mean over turns) and ``probability`` are kept, and no goodness of fit: a change's answer reads no more."""
     log_z = np.array(
         [
             float(special.logsumexp([math.log(priors[f]) + fam.log_evidence for f, fam in p.families.items()]))
@@ -407,14 +408,15 @@ def _over_turns(posts: Sequence[CausePosterior], priors: dict[str, float]) -> Ca
         )
         for name in posts[0].families
     }
-    first = posts[0]
-    return replace(
-        first,
+    combined = replace(
+        posts[0],
         families=families,
         degree_posterior=mixed("degree_posterior"),
         eta_posterior=mixed("eta_posterior"),
-        goodness={**first.goodness, "turn_probabilities": weight.tolist()},
+        power_posterior=mixed("power_posterior"),
+        goodness={},
     )
+    return combined, weight
 
 
 def compare_with_baseline(
@@ -484,7 +486,7 @@ def compare_with_baseline(
         posterior(observed(bl.change(record, base, n, turn=j)), templates, priors=CHANGE_PRIOR, relative_bands=True)
         for j in range(n)
     ]
-    post = _over_turns(posts, CHANGE_PRIOR)
+    post, turns = _over_turns(posts, CHANGE_PRIOR)
     grid, mix = post.degree_grid, post.degree_posterior
     median = _median(grid, mix)
     lo, hi = highest_density_interval(grid, mix, INTERVAL_PROBABILITY)
@@ -514,7 +516,7 @@ def compare_with_baseline(
         records=len(base.diagnosis_ids),
         change_causes=causes,
         looseness_probability=post.looseness_probability,
-        turn_probabilities=post.goodness["turn_probabilities"],
+        turn_probabilities=turns.tolist(),
         _grid=grid,
         _posterior=mix,
     )
