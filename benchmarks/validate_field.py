@@ -814,16 +814,22 @@ def shortfall_report(rows: list[dict[str, Any]], turbines: list[dict[str, Any]])
         errs = [abs(r["given"]["degree"] - r["degree_true"]) for r in cell]
         return f"{np.mean(errs):.1f} (n = {len(cell)})" if cell else "–"
 
-    out.append(
-        f"- **MAE.** Two groups the physics leaves without a degree: one planet 50–70 % loose at half power, MAE "
-        f"{mae(saturated)} "
-        "(at 1000 kW its lines stop growing from about 40 %, so every degree above reads alike), and every planet "
-        f"50–70 % loose, MAE {mae(every_high)} (every-planet looseness changes the features by the same at any "
-        f"degree from 10 %: the interval spans the family's range and its median sits near the middle); one record "
-        f"cannot do better there. The other records: MAE {mae(rest)}, over the goal too: under the perturbed "
-        "contact constants the degree's own scale is known to ×0.6–1.6 only, and where a competing cause keeps part "
-        "of the probability the median moves towards 0."
-    )
+    overall = float(np.mean([abs(r["given"]["degree"] - r["degree_true"]) for r in equal])) if equal else 0.0
+    if overall > 8.0:
+        rest_errs = [abs(r["given"]["degree"] - r["degree_true"]) for r in rest]
+        rest_text = (
+            "over the goal too: under the perturbed contact constants the degree's own scale is known to ×0.6–1.6 "
+            "only, and where a competing cause keeps part of the probability the median moves towards 0"
+            if rest_errs and np.mean(rest_errs) > 8.0
+            else "within the goal"
+        )
+        out.append(
+            f"- **MAE.** Two groups the physics leaves without a degree: one planet 50–70 % loose at half power, "
+            f"MAE {mae(saturated)} (at 1000 kW its lines stop growing from about 40 %, so every degree above reads "
+            f"alike), and every planet 50–70 % loose, MAE {mae(every_high)} (every-planet looseness changes the "
+            "features by the same at any degree from 10 %: the interval spans the family's range and its median sits "
+            f"near the middle); one record cannot do better there. The other records: MAE {mae(rest)}, {rest_text}."
+        )
     for mode, label in (("given", "with the power given"), ("unknown", "without the power")):
         known = [r for r in equal if r[mode].get("degree_known", True)]
         if not known:
@@ -851,7 +857,12 @@ def shortfall_report(rows: list[dict[str, Any]], turbines: list[dict[str, Any]])
             "record cannot tell them apart beyond the priors; every planet loose is read from the bands, which a path "
             "resonance inside one can move."
         )
-    later = [v for t in turbines for v in t.get("later", []) if v["degree_true"] >= 20.0 and "baseline" in v]
+    later = [
+        v
+        for t in turbines
+        for v in t.get("later", [])
+        if v["degree_true"] >= 20.0 and (v.get("baseline") or {}).get("covered")
+    ]
     missed = [v for v in later if v["state"] == "normal"]
     if missed and len(missed) > 0.05 * len(later):
         parts = []
