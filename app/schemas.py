@@ -197,6 +197,12 @@ class BaselineComparison(BaseModel):
         None, description="the change since the baseline as a looseness degree (null when the class is not covered)"
     )
     significant: bool = Field(..., description="whether the change exceeds what the baseline's own scatter allows")
+    turn_probabilities: list[float] | None = Field(
+        None,
+        description="without a keyphasor the record's carrier angle is known to 1/N rev: the probability of each of "
+        "the N turns of its lines onto the baseline's (entry j: turned by j/N rev from where its N f_c line is real "
+        "and positive), by how well the causes of change explain each; the change is weighed over them",
+    )
 
 
 class SeverityOut(BaseModel):
@@ -205,7 +211,11 @@ class SeverityOut(BaseModel):
         None,
         description="looseness degree, posterior median [%] (0 when a cause other than looseness is more probable)",
     )
-    interval_percent: list[float] | None = Field(None, description="90 % highest-density interval [%]")
+    interval_percent: list[float] | None = Field(
+        None,
+        description="90 % highest-density interval [%]; 0–100 when the 'unexplained' cause raised the state to "
+        "watch (no family fits, so the degree is not known)",
+    )
     eccentric_distance_mm: float | None = Field(None, description="outer-ring eccentric distance [mm]")
     state: Literal["normal", "watch", "alarm"] | None = Field(None, description="the looseness verdict")
     confidence: float | None = Field(None, description="posterior probability of the state")
