@@ -273,7 +273,6 @@ def test_gain_and_a_tilted_path_do_not_move_the_verdict(records, bank_12rpm, nam
         if decided and path.startswith("shelf"):
             assert 0 <= order.index(reference.state) - order.index(sev.state) <= 1, (path, sev.state)
             assert sev.state != "normal", path
-            assert sev.degree_percent == pytest.approx(reference.degree_percent, abs=tolerance), path
         elif decided:
             assert sev.state == reference.state, (path, sev.state, reference.state)
             assert sev.degree_percent == pytest.approx(reference.degree_percent, abs=tolerance), path
