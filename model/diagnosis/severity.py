@@ -332,8 +332,7 @@ def estimate_severity(
         raised_by_unexplained=raised_by_unexplained,
     )
     if baseline is not None:
-        templates = _banks_templates(obs, banks)
-        severity.baseline = compare_with_baseline(analysis, obs, templates, baseline, primary, lost_contact_from)
+        severity.baseline = compare_with_baseline(analysis, obs, banks, baseline, primary, lost_contact_from)
         change = severity.baseline.get("change") if severity.baseline.get("covered") else None
         if change is not None:
             severity.single_record_state = state
@@ -422,7 +421,7 @@ def _over_turns(posts: Sequence[CausePosterior], priors: dict[str, float]) -> tu
 def compare_with_baseline(
     analysis: Analysis,
     obs: Observation,
-    templates: list,
+    banks: Sequence[tuple[float, Sequence[tuple[TemplateBank, float]]]],
     baseline: dict[str, Any],
     bank: TemplateBank,
     lost_contact_from: float | None,
@@ -474,18 +473,15 @@ def compare_with_baseline(
             band_model_error=np.array([BAND_CHANGE_ERROR.get(k, BAND_CHANGE_ERROR_DEFAULT) for k in names]),
         )
 
-    # the bands the baseline holds may be fewer than the record's (a band at the noise floor in its period):
-    # the templates are compared in the same bands as the change
-    keep = [obs.band_names.index(k) for k in names]
-    templates = [(power, replace(t, bands=t.bands[..., keep])) for power, t in templates]
     # the record's carrier angle is known to 1/N rev only (the N f_c line's phase), so each of the N turns of its
     # lines onto the baseline's is a candidate, weighed by its evidence; the nearest turn alone reads a large
     # change (a loose planet on a turbine with its own asymmetry and 1P ripple) as a smaller one of another shape
     # (docs/severity-notes.md § Baselines)
-    posts = [
-        posterior(observed(bl.change(record, base, n, turn=j)), templates, priors=CHANGE_PRIOR, relative_bands=True)
-        for j in range(n)
-    ]
+    changes = [observed(bl.change(record, base, n, turn=j)) for j in range(n)]
+    # the bands the baseline holds may be fewer than the record's (a band at the noise floor in its period): the
+    # templates are compared in the same bands as the change, kept per bank and bands like the record's own
+    templates = _banks_templates(changes[0], banks)
+    posts = [posterior(c, templates, priors=CHANGE_PRIOR, relative_bands=True) for c in changes]
     post, turns = _over_turns(posts, CHANGE_PRIOR)
     grid, mix = post.degree_grid, post.degree_posterior
     median = _median(grid, mix)
