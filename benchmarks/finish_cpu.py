@@ -69,21 +69,10 @@ def _with_baseline(repeat: int) -> tuple[float, float]:
     from model.diagnosis.chain import finish, prepare
 
     job = vf.turbine_jobs(False)[0]
-    rng = np.random.default_rng([job["seed"], 2, job["index"]])
-    world = vf.draw_world(rng, vf.K_GAMMA_HEALTHY)
-    _, _, scale = vf.with_errors(vf.perturbed_gearbox(world), world, sum(vf.BASELINE_POWER) / 2)
-    readings = []
-    for i in range(bl.MIN_RECORDS):
-        rec = vf.draw_record(rng, world, vf.BASELINE_POWER)
-        x, _ = vf.record(world, rec, {}, scale)
-        features = prepare(x, vf.FS_HZ, vf.NOMINAL, speed_rpm=vf.SPEED_RPM, power_kw=rec["power_kw"]).analysis.features
-        result = {"features": features, "operating_point": {"speed_rpm": vf.SPEED_RPM, "power_kw": rec["power_kw"]}}
-        readings.append(bl.reading(f"b{i}", result, vf.N, vf.SPEED_RPM, vf.RATED_KW))
+    rng, world, _, scale, readings = vf.turbine(job)
     doc = {"id": "bl", "classes": {k: v.to_json() for k, v in bl.build(readings, vf.N).items()}, "history": []}
     cases = []
-    for faults in job["later"]:
-        rec = vf.draw_record(rng, world, vf.BASELINE_POWER)
-        x, _ = vf.record(world, rec, {int(k): float(v) for k, v in faults.items()}, scale)
+    for _, rec, x in vf.later_records(job, rng, world, scale):
         p = prepare(x, vf.FS_HZ, vf.NOMINAL, speed_rpm=vf.SPEED_RPM, power_kw=rec["power_kw"])
         cases.append((p, vf._banks(p)))
     out = []

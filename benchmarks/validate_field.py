@@ -40,6 +40,7 @@ import subprocess
 import sys
 import time
 from collections import Counter
+from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
@@ -396,13 +397,14 @@ def run_single(job: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def run_turbine(job: dict[str, Any]) -> dict[str, Any]:
-    """One turbine of the baseline study: five healthy baseline records, then later healthy and loose ones."""
+def turbine(job: dict[str, Any]) -> tuple[np.random.Generator, dict[str, Any], float, float, list]:
+    """One turbine of the baseline study, drawn: its random stream (for its later records), its world, its K_γ
+    and pin/tooth error scale [m] (tuned once at the middle of its power range and kept), and the readings of
+    its five healthy baseline records."""
     rng = np.random.default_rng([job.get("seed", SEED), 2, job["index"]])
     w = draw_world(rng, K_GAMMA_HEALTHY)
-    readings = []
-    # the turbine's pin and tooth errors, tuned once at the middle of its power range and kept
     _, k_gamma, scale = with_errors(perturbed_gearbox(w), w, sum(BASELINE_POWER) / 2)
+    readings = []
     for i in range(bl.MIN_RECORDS):
         r = draw_record(rng, w, BASELINE_POWER)
         x, _ = record(w, r, {}, scale)
@@ -412,6 +414,23 @@ def run_turbine(job: dict[str, Any]) -> dict[str, Any]:
             "operating_point": {"speed_rpm": SPEED_RPM, "power_kw": r["power_kw"]},
         }
         readings.append(bl.reading(f"b{i}", result, N, SPEED_RPM, RATED_KW))
+    return rng, w, k_gamma, scale, readings
+
+
+def later_records(
+    job: dict[str, Any], rng: np.random.Generator, w: dict[str, Any], scale: float
+) -> Iterator[tuple[dict[int, float], dict[str, Any], np.ndarray]]:
+    """The turbine's later records, in the job's order: (faults, the record's draw, the record [m/s²])."""
+    for faults in job["later"]:
+        r = draw_record(rng, w, BASELINE_POWER)
+        f = {int(k): float(v) for k, v in faults.items()}
+        x, _ = record(w, r, f, scale)
+        yield f, r, x
+
+
+def run_turbine(job: dict[str, Any]) -> dict[str, Any]:
+    """One turbine of the baseline study: five healthy baseline records, then later healthy and loose ones."""
+    rng, w, k_gamma, scale, readings = turbine(job)
     out: dict[str, Any] = {"index": job["index"], "k_gamma": k_gamma, "eta": w["path"]["eta"], "later": []}
     try:
         classes = bl.build(readings, N)
@@ -419,10 +438,7 @@ def run_turbine(job: dict[str, Any]) -> dict[str, Any]:
         out["refused"] = refused.message
         return out
     doc = {"id": f"bl_{job['index']}", "classes": {k: v.to_json() for k, v in classes.items()}, "history": []}
-    for faults in job["later"]:
-        r = draw_record(rng, w, BASELINE_POWER)
-        f = {int(k): float(v) for k, v in faults.items()}
-        x, _ = record(w, r, f, scale)
+    for faults, (f, r, x) in zip(job["later"], later_records(job, rng, w, scale), strict=True):
         v, _ = verdict(x, r["power_kw"], baseline=doc)
         out["later"].append({"faults": faults, "degree_true": max(f.values(), default=0.0), "snr_db": r["snr_db"], **v})
     return out
