@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from app.jsonutil import jsonable
+from app.core.jsonutil import jsonable
 
 OUTPUT_FORMATS = (".npy", ".csv", ".wav")
 
@@ -151,10 +151,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def settings() -> Any:
-    """The ``PLANETSCOPE_*`` settings (:mod:`app.settings`); a bad one is an error naming the variable."""
+    """The ``PLANETSCOPE_*`` settings (:mod:`app.core.settings`); a bad one is an error naming the variable."""
     from pydantic import ValidationError
 
-    from app.settings import Settings
+    from app.core.settings import Settings
     from model.errors import InputError
 
     try:
@@ -230,8 +230,8 @@ def _cmd_analyze(args: argparse.Namespace) -> int:
 def template_cache() -> Any:
     """The service's own template cache: ``PLANETSCOPE_DATA_DIR/templates`` (default ``./data``), or the blob
     store of ``PLANETSCOPE_BLOB_URL``."""
-    from app.blobs import blob_store
-    from app.blobs import template_cache as cache_over
+    from app.persistence.blobs import blob_store
+    from app.persistence.blobs import template_cache as cache_over
 
     return cache_over(blob_store(settings()))
 
@@ -323,7 +323,7 @@ def _follow(sessions: Any, job_ids: list[str], what: str, poll_s: float = 5.0, i
 
     from tqdm import tqdm
 
-    from app.fleet import job_progress, working_nodes
+    from app.jobs.fleet import job_progress, working_nodes
 
     first = time.monotonic()
     started = False
@@ -362,11 +362,11 @@ def _follow(sessions: Any, job_ids: list[str], what: str, poll_s: float = 5.0, i
 
 
 def _cmd_reanalyze(args: argparse.Namespace) -> int:
-    """``planetscope reanalyze``: queue re-analyses of stored diagnoses under the current model (app/fleet.py)."""
+    """``planetscope reanalyze``: queue re-analyses of stored diagnoses under the current model (app/jobs/fleet.py)."""
 
-    from app.db import WriteSessions
-    from app.fleet import queue_reanalysis
-    from app.times import parse_time
+    from app.core.times import parse_time
+    from app.jobs.fleet import queue_reanalysis
+    from app.persistence.sessions import WriteSessions
 
     since = parse_time(args.since, "--since") if args.since is not None else None
     _, engine = _database()
@@ -382,9 +382,9 @@ def _cmd_reanalyze(args: argparse.Namespace) -> int:
 
 
 def _cmd_fleet_refresh(args: argparse.Namespace) -> int:
-    """``planetscope fleet refresh``: recompute the fleet table from the diagnoses (app/fleet.py)."""
-    from app.db import WriteSessions
-    from app.fleet import rebuild_assets
+    """``planetscope fleet refresh``: recompute the fleet table from the diagnoses (app/jobs/fleet.py)."""
+    from app.persistence.assets import rebuild_assets
+    from app.persistence.sessions import WriteSessions
 
     _, engine = _database()
     try:
@@ -486,17 +486,16 @@ def _correct_changes(args: argparse.Namespace) -> dict[str, Any]:
 
 def _cmd_correct(args: argparse.Namespace) -> int:
     """``planetscope correct``: a new diagnosis of a stored record with corrected metadata, superseding the old one
-    (app/corrections.py; the same checks and answers as POST /v1/diagnoses/{diagnosis_id}/corrections)."""
+    (app/web/corrections.py; the same checks and answers as POST /v1/diagnoses/{diagnosis_id}/corrections)."""
     from pydantic import ValidationError
 
-    from app import corrections
-    from app import repository as repo
-    from app.blobs import BlobMissing, blob_store
-    from app.db import WriteSessions
-    from app.documents import diagnosis_document
-    from app.problems import Problem
-    from app.schemas import CorrectedMetadata
-    from app.storage import RecordStore
+    from app.core.problems import Problem
+    from app.persistence import repository as repo
+    from app.persistence.blobs import BlobMissing, RecordStore, blob_store
+    from app.persistence.sessions import WriteSessions
+    from app.web import corrections
+    from app.web.documents import diagnosis_document
+    from app.web.schemas import CorrectedMetadata
     from model.errors import InputError
 
     changes = _correct_changes(args)
@@ -601,9 +600,9 @@ def _cmd_correct(args: argparse.Namespace) -> int:
 
 
 def _cmd_templates_envelope(args: argparse.Namespace, gearbox: Any) -> int:
-    """``templates build --envelope``: queue the banks of a power curve as template jobs (app/fleet.py)."""
-    from app.db import WriteSessions
-    from app.fleet import parse_curve, queue_envelope
+    """``templates build --envelope``: queue the banks of a power curve as template jobs (app/jobs/fleet.py)."""
+    from app.jobs.fleet import parse_curve, queue_envelope
+    from app.persistence.sessions import WriteSessions
     from model.diagnosis.templates import DEFAULT_DEGREES
     from model.errors import InputError
 
@@ -667,7 +666,7 @@ def _cmd_templates_build(args: argparse.Namespace) -> int:
 
 
 def _key_store() -> Any:
-    from app.keys import KeyStore
+    from app.access.keys import KeyStore
     from model.errors import InputError
 
     path = settings().api_keys_file
@@ -677,7 +676,7 @@ def _key_store() -> Any:
 
 
 def _cmd_keys_create(args: argparse.Namespace) -> int:
-    from app.keys import parse_assets, parse_scopes
+    from app.access.keys import parse_assets, parse_scopes
 
     scopes, assets = parse_scopes(args.scopes), parse_assets(args.assets)
     key = _key_store().create(args.name, scopes, assets)
@@ -718,9 +717,9 @@ def _cmd_keys_revoke(args: argparse.Namespace) -> int:
 def _cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from app import logs
-    from app.auth import is_loopback
-    from app.main import create_app
+    from app.access.auth import is_loopback
+    from app.core import logs
+    from app.web.application import create_app
 
     config = settings()
     if config.api_keys_file is None and not is_loopback(args.host):
@@ -731,7 +730,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    # the bound name is a Host the service answers (app/origin.py: other names are refused, against DNS rebinding)
+    # the bound name is a Host the service answers (app/web/origin.py: other names are refused, against DNS rebinding)
     config.bind_host = args.host
     logs.configure(config.log_level)
     if config.api_keys_file is None:
@@ -744,10 +743,10 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     # uvicorn re-raises the SIGTERM it handled once its graceful shutdown is done; exit 0 instead, so that
     # interpreter clean-up (the worker pool's semaphores) runs and supervisors see a clean stop
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
-    from app.protocol import guarded_protocol
+    from app.web.protocol import guarded_protocol
 
     # the connection limit and the header deadline are the protocol's (uvicorn has no header timeout, and its
-    # limit_concurrency answers plain text): app/protocol.py
+    # limit_concurrency answers plain text): app/web/protocol.py
     uvicorn.run(
         create_app(config),
         host=args.host,
@@ -766,7 +765,7 @@ def _cmd_worker(args: argparse.Namespace) -> int:
     """``planetscope worker``: run the jobs the procrastinate queue delivers, on this node's worker pool."""
     import asyncio
 
-    from app import logs
+    from app.core import logs
 
     config = settings()
     if config.queue != "procrastinate":
@@ -786,7 +785,8 @@ def _cmd_worker(args: argparse.Namespace) -> int:
 
 def _database() -> tuple[Any, Any]:
     """The service's database (migrated), as the running service sees it: (sessionmaker, engine)."""
-    from app.db import make_engine, make_sessionmaker, migrate
+    from app.persistence.db import make_engine, migrate
+    from app.persistence.sessions import make_sessionmaker
 
     url = settings().sqlalchemy_url
     migrate(url)
@@ -795,9 +795,9 @@ def _database() -> tuple[Any, Any]:
 
 
 def _cmd_baseline_set(args: argparse.Namespace) -> int:
-    from app import repository as repo
-    from app.baselines import BaselineProblem, baseline_document, make_baseline
-    from app.times import parse_time
+    from app.core.times import parse_time
+    from app.jobs.baselines import BaselineProblem, baseline_document, make_baseline
+    from app.persistence import repository as repo
 
     if bool(args.diagnosis_ids) == bool(args.since or args.until):
         print(
@@ -829,8 +829,8 @@ def _cmd_baseline_set(args: argparse.Namespace) -> int:
 
 
 def _cmd_baseline_show(args: argparse.Namespace) -> int:
-    from app import repository as repo
-    from app.baselines import baseline_document
+    from app.jobs.baselines import baseline_document
+    from app.persistence import repository as repo
 
     sessions, engine = _database()
     try:
@@ -847,7 +847,7 @@ def _cmd_baseline_show(args: argparse.Namespace) -> int:
 
 
 def _cmd_baseline_clear(args: argparse.Namespace) -> int:
-    from app import repository as repo
+    from app.persistence import repository as repo
 
     sessions, engine = _database()
     try:
@@ -858,6 +858,23 @@ def _cmd_baseline_clear(args: argparse.Namespace) -> int:
     finally:
         engine.dispose()
     print(f"cleared the baseline of {args.asset}")
+    return 0
+
+
+def _cmd_openapi(args: argparse.Namespace) -> int:
+    """The service's OpenAPI document (what ``/openapi.json`` serves), on stdout or into ``--out``."""
+    from app.core.settings import Settings
+    from app.web.application import create_app
+    from app.web.openapi import render
+
+    text = render(create_app(Settings()).openapi())
+    if args.out is None:
+        sys.stdout.write(text)
+        return 0
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(text)
+    print(f"wrote {out}")
     return 0
 
 
@@ -1052,6 +1069,14 @@ def build_parser() -> argparse.ArgumentParser:
         "PLANETSCOPE_BLOB_URL=s3://bucket/prefix.",
     )
     worker.set_defaults(func=_cmd_worker)
+    api = sub.add_parser(
+        "openapi",
+        help="print the service's OpenAPI document",
+        description="The OpenAPI document the service serves at /openapi.json, for generating clients; the "
+        "repository's openapi/openapi.json is `planetscope openapi --out openapi/openapi.json`.",
+    )
+    api.add_argument("--out", default=None, help="write it to this file instead of stdout")
+    api.set_defaults(func=_cmd_openapi)
     re = sub.add_parser(
         "reanalyze",
         help="re-run stored diagnoses under the current model (jobs for the service's workers)",

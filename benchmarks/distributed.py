@@ -45,7 +45,7 @@ def quantile(values: list[float], q: float) -> float:
 def run_level(pg_url: str, s3: Any, bank: Any, record: bytes, workers: int, args: argparse.Namespace) -> dict:
     from sqlalchemy import create_engine, text
 
-    from app.blobs import S3BlobStore, template_cache
+    from app.persistence.blobs import S3BlobStore, template_cache
     from tests.support.cluster import Cluster
     from tests.support.postgres import drop_database, fresh_database
 

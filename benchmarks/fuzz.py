@@ -242,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
         args.seed = random.randrange(2**31)
 
     import tests.app.test_fuzz_openapi as fuzz_test  # the property, the service and the seeding of the CI test
-    from app.keys import KeyStore
+    from app.access.keys import KeyStore
 
     started = time.perf_counter()
     work = Path(tempfile.mkdtemp(prefix="planetscope-fuzz-"))

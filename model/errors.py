@@ -1,6 +1,6 @@
 """The one error type for bad input to the model: it names the field and says how to fix it.
 
-:class:`~model.parameters.ParameterError`, :class:`~model.records.RecordError`
+:class:`~model.parameters.ParameterError`, :class:`RecordError`
 and :class:`~model.analysis.AnalysisError` are its kinds; a caller (the
 command line, the service) catches :class:`InputError` and reports
 ``field`` and ``message``.
@@ -24,3 +24,17 @@ class InputError(ValueError):
 
 class AnalysisError(InputError):
     """A record cannot be analysed as asked. ``field`` names the input, ``message`` the fix."""
+
+
+class RecordError(InputError):
+    """An invalid record input.
+
+    Attributes
+    ----------
+    field : str
+        The input at fault: ``"record"`` (the file's content or size),
+        ``"format"``, ``"fs_hz"``, ``"channel"``, ``"units"`` or ``"time_s"``
+        (the time column of a csv record).
+    message : str
+        What is wrong and how to fix it.
+    """

@@ -153,7 +153,7 @@ def test_the_scan_covers_what_is_shipped():
         "app/cli.py",
         "model/diagnosis/evidence.py",
         "openapi/openapi.json",
-        "app/console/static/js/main.js",
+        "app/web/console/static/js/main.js",
     ):
         assert expected in names, expected
 
@@ -228,8 +228,8 @@ def test_the_command_line_help_stays_inside_the_repository():
 def test_the_served_openapi_document_stays_inside_the_repository(tmp_path):
     from fastapi.testclient import TestClient
 
-    from app.main import create_app
-    from app.settings import Settings
+    from app.core.settings import Settings
+    from app.web.application import create_app
 
     client = TestClient(create_app(Settings(data_dir=tmp_path, allowed_hosts="testserver")))
     served = client.get("/openapi.json")
@@ -251,7 +251,7 @@ def test_the_served_openapi_document_stays_inside_the_repository(tmp_path):
     found = [o for s in strings for o in offences(s)]
     assert not found, "\n".join(found)
     # the problem types the documents point to are served too
-    from app.problems import PROBLEM_TYPES
+    from app.core.problems import PROBLEM_TYPES
 
     for slug in PROBLEM_TYPES:
         assert not offences(json.dumps(client.get(f"/problems/{slug}").json())), slug

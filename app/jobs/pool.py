@@ -26,9 +26,9 @@ from typing import Any
 
 from pebble import ProcessExpired, ProcessPool
 
-from app import tasks
-from app.jobs.status import PRIORITY
-from app.settings import Settings
+from app.core.settings import Settings
+from app.jobs import tasks
+from app.persistence.jobrows import PRIORITY
 
 log = logging.getLogger("planetscope.jobs")
 

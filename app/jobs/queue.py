@@ -60,7 +60,7 @@ def ensure_schema(sqlalchemy_url: str) -> bool:
     import psycopg
     from procrastinate.schema import SchemaManager
 
-    from app.db import MIGRATION_LOCK
+    from app.persistence.db import MIGRATION_LOCK
 
     with psycopg.connect(conninfo(sqlalchemy_url)) as conn:
         with conn.transaction():

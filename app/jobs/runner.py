@@ -21,13 +21,13 @@ import uuid
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
-from app import tasks
-from app.cost import simulation_cost, task_timeout
+from app.core.metrics import Metrics
+from app.core.settings import Settings
+from app.jobs import tasks
+from app.jobs.cost import simulation_cost, task_timeout
 from app.jobs.pool import TaskTimeout, WorkerPool
-from app.jobs.status import MAX_ATTEMPTS, TERMINAL, JobKind, JobStatus
 from app.jobs.store import Claim, JobStore, Sessions
-from app.metrics import Metrics
-from app.settings import Settings
+from app.persistence.jobrows import MAX_ATTEMPTS, TERMINAL, JobKind, JobStatus
 from model.errors import InputError
 
 log = logging.getLogger("planetscope.jobs")
@@ -50,7 +50,7 @@ class JobRunner:
         """``role``: ``local`` (this process claims and runs the queued jobs: PLANETSCOPE_QUEUE=local), ``api``
         (an API node of the procrastinate queue: it publishes the jobs it creates and waits on them, its pool
         only computes spectra) or ``worker`` (``planetscope worker``: runs the deliveries it receives)."""
-        from app.blobs import blob_store, template_cache
+        from app.persistence.blobs import blob_store, template_cache
 
         self.settings = settings
         self.role = role
@@ -61,7 +61,7 @@ class JobRunner:
             self.queue = Queue(settings.sqlalchemy_url, settings.lease_s)
         #: the template banks (the data directory's cache, or the blob store's): one instance, its parsed banks kept
         self.cache = cache if cache is not None else template_cache(blob_store(settings))
-        from app.storage import RecordStore
+        from app.persistence.blobs import RecordStore
 
         self.store = JobStore(sessions, RecordStore(blob_store(settings), "records/"))
         self.metrics = metrics
@@ -405,7 +405,7 @@ class JobRunner:
 
     def _template_refusal(self, template: dict[str, Any]) -> dict[str, Any] | None:
         """The error that refuses the build a diagnosis needs when one of its simulations is over the budget."""
-        from app.cost import check_cost
+        from app.jobs.cost import check_cost
         from model.physics.parameters import resolve_gearbox
 
         box = resolve_gearbox(template["gearbox"])

@@ -10,24 +10,29 @@ outcome. Methods return the ids of the jobs whose waiters must be woken.
 from __future__ import annotations
 
 import datetime as dt
-import uuid
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import and_, func, or_, select, update
+from sqlalchemy import and_, or_, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from app.db import DiagnosisRow, JobRow, SimulationRow, TemplateSetRow, utcnow
-from app.jobs.status import ACTIVE, MAX_INTERRUPTIONS, PRIORITY, TERMINAL, JobKind, JobStatus
+from app.persistence.db import DiagnosisRow, JobRow, SimulationRow, TemplateSetRow, utcnow
+from app.persistence.jobrows import (
+    ACTIVE,
+    MAX_INTERRUPTIONS,
+    PRIORITY,
+    TERMINAL,
+    JobKind,
+    JobStatus,
+    active_template_job,
+    new_template_job,
+    quota_used,
+)
 
 Sessions = Callable[[], AbstractContextManager[Session]]
-
-
-def new_id(prefix: str) -> str:
-    return f"{prefix}_{uuid.uuid4().hex[:24]}"
 
 
 @dataclass(frozen=True)
@@ -61,7 +66,7 @@ class JobStore:
 
     def __init__(self, sessions: Sessions, records: Any = None):
         self.sessions = sessions
-        #: the record store (app.storage.RecordStore): a refused record's file is deleted with its refusal
+        #: the record store (app.persistence.blobs.RecordStore): a refused record's file is deleted with its refusal
         self.records = records
 
     # ------------------------------------------------------------ reading
@@ -83,7 +88,7 @@ class JobStore:
                 "measured_at": row.measured_at.isoformat(),
             }
             if row.status == "done" and row.result:
-                # a re-analysis: judged against what the outcome it replaces was judged against (app.tasks)
+                # a re-analysis: judged against what the outcome it replaces was judged against (app.jobs.tasks)
                 base = (row.result.get("severity") or {}).get("baseline") or {}
                 context["judged_against"] = {"baseline_id": base.get("baseline_id")}
             return row.record_sha256, row.request_metadata, context
@@ -307,7 +312,7 @@ class JobStore:
             job.status, job.error, job.finished_at = JobStatus.FAILED, error, utcnow()
             if row is not None and claim.kind != JobKind.REANALYSIS and error.get("field"):
                 # refused by the analysis: the refusal stays on the diagnosis, the record's bytes do not
-                from app.repository import release_record
+                from app.persistence.repository import release_record
 
                 session.flush()
                 release_record(session, row.record_sha256, self.records)
@@ -432,58 +437,6 @@ class JobStore:
             return job.status, job.kind, woken
 
 
-def active_template_job(session: Session, key: str) -> JobRow | None:
-    """The queued or running template job of bank ``key``, if there is one."""
-    return session.scalars(
-        select(JobRow).where(JobRow.kind == JobKind.TEMPLATE, JobRow.dedup_key == key, JobRow.status.in_(ACTIVE))
-    ).first()
-
-
-def new_template_job(
-    session: Session, key: str, params: dict[str, Any], *, owner: str, asset_id: str | None = None
-) -> JobRow:
-    """A new queued template job for bank ``key`` (flushed, not committed)."""
-    job = JobRow(
-        id=new_id("job"),
-        kind=JobKind.TEMPLATE,
-        status=JobStatus.QUEUED,
-        progress=0.0,
-        params=params,
-        dedup_key=key,
-        owner=owner,
-        asset_id=asset_id,
-        result_url=f"/v1/templates/{key}",
-        attempts=0,
-    )
-    if session.get_bind().dialect.name == "sqlite":
-        # one writer at a time (WriteSessions, SQLite's own lock): the caller's check-then-insert cannot race
-        session.add(job)
-        session.flush()
-        return job
-    try:
-        # the partial unique index uq_jobs_active_template refuses a second active build of one bank: another
-        # node inserted it between our check and this insert, so its job is the one to wait on
-        with session.begin_nested():
-            session.add(job)
-    except IntegrityError:
-        existing = active_template_job(session, key)
-        if existing is None:
-            raise
-        return existing
-    return job
-
-
-def quota_used(session: Session, owner: str) -> int:
-    """Simulation and template jobs the key ``owner`` has queued or running (its job quota's count)."""
-    return session.scalar(
-        select(func.count())
-        .select_from(JobRow)
-        .where(
-            JobRow.owner == owner, JobRow.kind.in_((JobKind.SIMULATION, JobKind.TEMPLATE)), JobRow.status.in_(ACTIVE)
-        )
-    )
-
-
 def release_quota_waiters(session: Session, job_id: str) -> list[str]:
     """Queue again the diagnoses that waited for their key's job ``job_id`` to end (their quota); their ids."""
     released = []
@@ -556,7 +509,7 @@ def index_bank(sessions: Sessions, bank: Any) -> None:
 
 def reindex_cache(sessions: Sessions, cache: Any) -> int:
     """Index the banks already in the cache (once, at start-up: e.g. banks built by the CLI). ``cache`` is a
-    template cache (:func:`app.blobs.template_cache`) or, as before, the folder of one."""
+    template cache (:func:`app.persistence.blobs.template_cache`) or, as before, the folder of one."""
     from model.diagnosis.templates import TemplateCache
 
     if not hasattr(cache, "load"):

@@ -20,7 +20,7 @@ import asyncio
 import logging
 import signal
 
-from app.settings import Settings
+from app.core.settings import Settings
 
 log = logging.getLogger("planetscope.worker")
 
@@ -41,14 +41,15 @@ def consumer_options(lease_s: float) -> dict:
 async def run_worker(settings: Settings) -> int:
     """Run the worker node until SIGTERM or SIGINT (0) or until it cannot go on (1: its pool did not warm up, or
     a queue consumer stopped), so that a supervisor restarts it."""
-    from app import db
+    from app.core.metrics import Metrics
     from app.jobs import queue as queue_module
     from app.jobs.runner import PIPELINE, JobRunner
-    from app.metrics import Metrics
+    from app.persistence import db
+    from app.persistence.sessions import WriteSessions
 
     await asyncio.to_thread(db.migrate, settings.sqlalchemy_url)
     engine = db.make_engine(settings.sqlalchemy_url)
-    runner = JobRunner(settings, db.WriteSessions(engine), Metrics(), role="worker")
+    runner = JobRunner(settings, WriteSessions(engine), Metrics(), role="worker")
     await runner.start()
     queue_module._RUNNER = runner
     stop = asyncio.Event()

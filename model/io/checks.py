@@ -8,7 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import RecordError
+from .sniff import SNIFF_BYTES, sniff
 
 MAX_FS_HZ = 1e6
 """Largest accepted sampling rate [Hz]."""
@@ -22,20 +23,6 @@ TIME_STEP_RTOL = 1e-3
 # Column / channel names that are not acceleration channels.
 TIME_COLUMN, SPEED_COLUMN, TACHO_COLUMN = "time_s", "speed_rpm", "tacho"
 AUX_NAMES = (TIME_COLUMN, SPEED_COLUMN, TACHO_COLUMN)
-
-
-class RecordError(InputError):
-    """An invalid record input.
-
-    Attributes
-    ----------
-    field : str
-        The input at fault: ``"record"`` (the file's content or size),
-        ``"format"``, ``"fs_hz"``, ``"channel"``, ``"units"`` or ``"time_s"``
-        (the time column of a csv record).
-    message : str
-        What is wrong and how to fix it.
-    """
 
 
 @dataclass
@@ -56,8 +43,6 @@ def not_valid(fmt: str, reason: str, data: bytes | None = None) -> RecordError:
     """The error for content that is not a valid ``fmt`` file."""
     hint = ""
     if data is not None:
-        from .sniff import SNIFF_BYTES, sniff  # sniff needs RecordError from here
-
         seen = sniff(data[:SNIFF_BYTES])
         if seen is not None and seen != fmt:
             hint = f"; the content looks like {seen} — pass format={seen} or give the file its proper name"

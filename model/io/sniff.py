@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import re
 
-from .checks import RecordError
+from ..errors import RecordError
 
 SUPPORTED_FORMATS = ("csv", "npy", "wav", "f32le", "json", "uff", "tdms")
 """Record formats :func:`model.io.records.read_record` reads."""

@@ -45,8 +45,8 @@ def documented_operations(text: str) -> dict[tuple[str, str], str]:
 @pytest.fixture(scope="module")
 def openapi(tmp_path_factory) -> dict:
     """The document the app generates (not the committed file, which tests/app/test_openapi.py holds to it)."""
-    from app.main import create_app
-    from app.settings import Settings
+    from app.core.settings import Settings
+    from app.web.application import create_app
 
     return create_app(Settings(data_dir=tmp_path_factory.mktemp("data"))).openapi()
 

@@ -5,9 +5,9 @@ import hmac
 import pytest
 from starlette.requests import Request
 
-from app.auth import Authenticator
-from app.keys import KeyStore
-from app.problems import Problem
+from app.access.auth import Authenticator
+from app.access.keys import KeyStore
+from app.core.problems import Problem
 
 
 def _request(token: str | None) -> Request:

@@ -225,7 +225,7 @@ def test_baseline_survives_a_restart_and_the_command_line_reads_it(
 def test_a_record_outside_the_baselines_classes_is_served():
     """A record of an operating class the baseline has no records of: the model's comparison says so with a null
     change; the response model serves it (a required change made that diagnosis a 500)."""
-    from app.schemas import SeverityOut
+    from app.web.schemas import SeverityOut
 
     uncovered = {
         "baseline_id": "bl_x",

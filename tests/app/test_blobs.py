@@ -1,4 +1,4 @@
-"""The blob store (app/blobs.py): a local folder in today's layout, and S3 against moto's server on loopback;
+"""The blob store (app/persistence/blobs.py): a local folder as today, and S3 against moto's server on loopback;
 the service keeping records, simulations and banks in S3 with an empty data directory."""
 
 from __future__ import annotations
@@ -9,8 +9,15 @@ import json
 import numpy as np
 import pytest
 
-from app.blobs import BlobMissing, BlobTemplateCache, LocalBlobStore, S3BlobStore, open_blob_store, template_cache
-from app.storage import RecordStore
+from app.persistence.blobs import (
+    BlobMissing,
+    BlobTemplateCache,
+    LocalBlobStore,
+    RecordStore,
+    S3BlobStore,
+    open_blob_store,
+    template_cache,
+)
 from tests.support.s3 import s3_bucket, s3_server  # noqa: F401
 from tests.support.service import post_record, wait_ready
 

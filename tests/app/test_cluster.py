@@ -37,7 +37,7 @@ LONGER_SIMULATION = {**LONG_SIMULATION, "duration_s": 120}
 def cluster(tmp_path_factory, postgres_url, s3_server, bank_12rpm):  # noqa: F811
     """Five nodes started at once on an empty database (five cold starts racing to migrate it) and an empty
     bucket that holds only the session's bank, put there as another node would."""
-    from app.blobs import S3BlobStore, template_cache
+    from app.persistence.blobs import S3BlobStore, template_cache
     from tests.support.postgres import drop_database, fresh_database
 
     url = fresh_database(postgres_url)
@@ -97,7 +97,7 @@ def test_cold_starts_migrated_once(cluster):
     queue's tables exist once."""
     from alembic.script import ScriptDirectory
 
-    from app.db import alembic_config
+    from app.persistence.db import alembic_config
 
     head = ScriptDirectory.from_config(alembic_config(cluster.database_url)).get_current_head()
     assert [r[0] for r in rows(cluster, "select version_num from alembic_version")] == [head]

@@ -13,7 +13,7 @@ import pytest
 import yaml
 from sqlalchemy.engine import make_url
 
-from app.settings import Settings
+from app.core.settings import Settings
 from tests.support import PROJECT_ROOT
 
 
@@ -39,7 +39,7 @@ def test_every_planetscope_variable_is_a_setting(compose):
     fields = {f"PLANETSCOPE_{name.upper()}" for name in Settings.model_fields}
     for name, service in compose["services"].items():
         unknown = {k for k in service.get("environment", {}) if k.startswith("PLANETSCOPE_")} - fields
-        assert not unknown, f"{name}: {sorted(unknown)} are not settings (app/settings.py)"
+        assert not unknown, f"{name}: {sorted(unknown)} are not settings (app/core/settings.py)"
 
 
 def test_the_nodes_commands_and_settings(compose, monkeypatch):

@@ -17,7 +17,7 @@ from tests.support import PROJECT_ROOT
 from tests.support.service import post_record
 
 ROOT = PROJECT_ROOT
-STATIC = ROOT / "app" / "console" / "static"
+STATIC = ROOT / "app" / "web" / "console" / "static"
 VENDOR_MD = STATIC / "vendor" / "VENDOR.md"
 PAGES = (
     "/console",
@@ -103,7 +103,7 @@ def test_scripts_never_build_html_from_strings():
 
 @pytest.fixture
 def service(make_service, tmp_path):
-    from app.keys import KeyStore
+    from app.access.keys import KeyStore
 
     keys_file = tmp_path / "keys.json"
     store = KeyStore(keys_file)
@@ -210,7 +210,7 @@ def test_record_download_is_the_upload_under_a_safe_name(service, record_bytes):
 
 
 def test_safe_filename_and_content_disposition():
-    from app.routes.diagnoses import content_disposition, safe_filename
+    from app.web.routes.diagnoses import content_disposition, safe_filename
 
     assert safe_filename("C:\\logs\\wtg01.csv", "x") == "wtg01.csv"
     assert safe_filename("../../etc/passwd", "x") == "passwd"
@@ -226,16 +226,16 @@ def test_safe_filename_and_content_disposition():
 @pytest.mark.slow  # among the longest of the fast loop; CI runs it
 def test_png_spectra_open_on_the_evidence(service, record_bytes, monkeypatch):
     """Without fmax_hz a PNG shows 0..12.5 f_c (envelope) and f_m ± 8.5 f_c (spectrum); JSON keeps the whole band."""
-    import app.plots
+    import app.web.plots
 
     drawn = []
-    real = app.plots.render_spectrum_png
+    real = app.web.plots.render_spectrum_png
 
     def spy(freq, amp, lines, **kwargs):
         drawn.append((max(freq), kwargs.get("xlim_hz"), [line["label"] for line in lines]))
         return real(freq, amp, lines, **{**kwargs, "width_px": 400, "height_px": 300})
 
-    monkeypatch.setattr(app.plots, "render_spectrum_png", spy)
+    monkeypatch.setattr(app.web.plots, "render_spectrum_png", spy)
     posted = post_record(service, record_bytes["npy_loose"], headers=service.keys["all"]).json()
     png = {**service.keys["all"], "Accept": "image/png"}
     base = f"/v1/diagnoses/{posted['id']}"

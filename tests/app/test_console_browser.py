@@ -127,7 +127,7 @@ def _post(client: httpx.Client, base: str, key: str, data: bytes, asset: str, at
 @pytest.fixture(scope="module")
 def console(tmp_path_factory, warm_data_dir, record_bytes):
     """(base URL, keys, seeded diagnosis ids): a real server with a history of four assets' diagnoses."""
-    from app.keys import KeyStore
+    from app.access.keys import KeyStore
 
     root = tmp_path_factory.mktemp("console-server")
     shutil.copytree(warm_data_dir / "templates", root / "data" / "templates")

@@ -55,7 +55,7 @@ def service(request, tmp_path_factory, warm_data_dir):
     """A service with keys on SQLite or on a fresh PostgreSQL database, its keys' headers as ``service.keys``:
     ``owner`` (ingest and read on the assets posted here), ``read``, ``elsewhere`` (ingest and read on WTG-Z
     only) and ``spam`` (ingest on the owner's assets)."""
-    from app.keys import KeyStore
+    from app.access.keys import KeyStore
     from tests.support.postgres import drop_database, fresh_database
 
     root = tmp_path_factory.mktemp(f"correct-{request.param}")

@@ -1,7 +1,7 @@
 """Issue #26, item 6: a full disk gave 500s, and /readyz stayed ready.
 
 On a 40 MiB data disk uploads and baseline PUT/DELETE answered 500 (ENOSPC, "database or disk is full") and
-``/readyz`` said ready with 412 kB free. Now (app/diskspace.py) every storing request is 507 with
+``/readyz`` said ready with 412 kB free. Now (app/core/diskspace.py) every storing request is 507 with
 ``Retry-After`` below ``PLANETSCOPE_MIN_FREE_MB``, ``/readyz`` is 503 naming ``disk``, and both recover by
 themselves once there is space; a write that meets a full disk anyway is 507. The floor is simulated by
 setting it above the disk's free space, as the test cannot fill the machine's disk. Each test failed on the
@@ -68,7 +68,7 @@ def test_below_the_floor_writes_are_507_readyz_503_and_both_recover(make_service
 def test_a_write_that_meets_a_full_disk_is_507_not_500(make_service, record_bytes, monkeypatch, error):
     """Above the floor, the disk may still fill under a write (another process, a large upload): the record
     store's ENOSPC, or SQLite's "database or disk is full" on commit, is 507 with Retry-After."""
-    from app import repository
+    from app.persistence import repository
 
     with make_service(workers=1, min_free_mb=0) as client:
         if isinstance(error, OSError):

@@ -1,4 +1,4 @@
-"""Fleet work (app/fleet.py): the banks of an operating envelope queued once as template jobs."""
+"""Fleet work (app/jobs/fleet.py): the banks of an operating envelope queued once as template jobs."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from app.fleet import envelope_points, parse_curve, queue_envelope
+from app.jobs.fleet import envelope_points, parse_curve, queue_envelope
 from tests.support import PROJECT_ROOT
 
 
@@ -39,7 +39,8 @@ def test_envelope_points_are_the_banks_records_on_the_curve_build():
 
 
 def test_queue_envelope_queues_each_bank_once(tmp_path):
-    from app.db import JobRow, WriteSessions, make_engine, migrate
+    from app.persistence.db import JobRow, make_engine, migrate
+    from app.persistence.sessions import WriteSessions
     from model.physics.parameters import resolve_gearbox
 
     url = f"sqlite:///{tmp_path / 'p.db'}"
@@ -83,8 +84,8 @@ def test_reanalyze_replaces_outdated_diagnoses_and_keeps_history(make_service, r
 
     from sqlalchemy import select
 
-    from app.db import DiagnosisRow, TemplateSetRow
-    from app.fleet import queue_reanalysis
+    from app.jobs.fleet import queue_reanalysis
+    from app.persistence.db import DiagnosisRow, TemplateSetRow
     from tests.support.service import poll_job, post_record
 
     with make_service(sync_budget_s=60) as client:

@@ -1,6 +1,6 @@
 """The fleet view (issue #26 item 1): ``GET /v1/assets`` sorted, filtered, paged and counted by the service over the
 whole fleet, ``GET /v1/assets/trends`` for a page's sparklines, and the ``assets`` table behind them, kept in step
-with the diagnoses (app/fleet.py), on SQLite and on a real PostgreSQL server.
+with the diagnoses (app/jobs/fleet.py), on SQLite and on a real PostgreSQL server.
 
 The fleets are written straight into the database (tests/support/fleet.py): 3 012 assets in about a second,
 where posting them would be 3 012 diagnoses. The console's side, 10 000 assets in Chromium, is in
@@ -18,7 +18,7 @@ from typing import Any
 import pytest
 from sqlalchemy import event, select
 
-from app.fleet import NO_DEGREE, STATE_RANK
+from app.persistence.assets import NO_DEGREE, STATE_RANK
 from tests.support.fleet import LATEST, Asset, big_fleet, seed_fleet
 
 BIG = 3012
@@ -62,7 +62,7 @@ SORTS = ["state", "degree", "asset_id", "latest_measured_at", "diagnoses", "caus
 def fleet_service(request, tmp_path_factory):
     """A keyed service on SQLite or PostgreSQL holding the small fleet and the 3 012-asset one; its default key is
     an admin's, ``client.two`` the headers of a read key granted T-00 and T_ONE only."""
-    from app.keys import KeyStore
+    from app.access.keys import KeyStore
     from tests.support.postgres import drop_database, fresh_database
     from tests.support.service import start_service
 
@@ -370,7 +370,8 @@ def test_the_recent_trends_are_bounded_and_granted(fleet_service):
 @pytest.fixture(params=["sqlite", "postgresql"])
 def sessions(request, tmp_path):
     """Writer sessions on a migrated, empty database (SQLite or PostgreSQL)."""
-    from app.db import WriteSessions, make_engine, migrate
+    from app.persistence.db import make_engine, migrate
+    from app.persistence.sessions import WriteSessions
 
     url = (
         request.getfixturevalue("fresh_postgres_url") if request.param == "postgresql" else f"sqlite:///{tmp_path}/f.db"
@@ -382,7 +383,7 @@ def sessions(request, tmp_path):
 
 
 def _row(sessions: Any, asset_id: str) -> Any:
-    from app.db import AssetRow
+    from app.persistence.db import AssetRow
 
     with sessions() as session:
         return session.get(AssetRow, asset_id)
@@ -392,8 +393,8 @@ def _accept(sessions: Any, asset_id: str, at: dt.datetime, content: str) -> tupl
     """A post's diagnosis and job, as ``POST /v1/diagnoses`` stores them: (diagnosis id, job id)."""
     import hashlib
 
-    from app import repository as repo
-    from app.db import RecordRow, utcnow
+    from app.persistence import repository as repo
+    from app.persistence.db import RecordRow, utcnow
 
     sha = hashlib.sha256(content.encode()).hexdigest()
     with sessions() as session:
@@ -436,8 +437,8 @@ def test_the_fleet_row_follows_every_write_of_the_assets_diagnoses(sessions):
     """Through the service's own writes: a post (pending), its job's outcome (done, then the state, degree, interval
     and most probable cause), an older record (the count moves, the latest stays), a failed newer one, its rerun,
     the discard of a refused post (the latest goes back), and the last discard (the asset leaves the fleet)."""
-    from app import repository as repo
     from app.jobs.store import JobStore
+    from app.persistence import repository as repo
 
     store = JobStore(sessions)
     first, job = _accept(sessions, "WTG-01", LATEST, "a")
@@ -476,7 +477,7 @@ def test_the_fleet_row_follows_every_write_of_the_assets_diagnoses(sessions):
 
 def test_a_failed_commit_leaves_the_fleet_as_it_was(sessions):
     """A post that loses a race on its dedup key (IntegrityError at the commit) adds nothing to the fleet row."""
-    from app.db import DiagnosisRow
+    from app.persistence.db import DiagnosisRow
 
     first, _ = _accept(sessions, "WTG-02", LATEST, "x")
     with sessions() as session:
@@ -497,7 +498,8 @@ def test_a_failed_commit_leaves_the_fleet_as_it_was(sessions):
 def test_a_savepoint_rolled_back_keeps_the_refresh_of_what_came_before(fresh_postgres_url):
     """A transaction that writes a diagnosis, then rolls a savepoint back (as a template job's insert does when
     another node inserted it first, PostgreSQL only), still refreshes the asset's row at its commit."""
-    from app.db import DiagnosisRow, JobRow, WriteSessions, make_engine, migrate
+    from app.persistence.db import DiagnosisRow, JobRow, make_engine, migrate
+    from app.persistence.sessions import WriteSessions
 
     migrate(fresh_postgres_url)
     engine = make_engine(fresh_postgres_url)
@@ -545,8 +547,9 @@ def test_the_migration_fills_the_fleet_from_the_diagnoses_already_stored(backend
     from alembic import command
     from sqlalchemy import create_engine
 
-    from app.db import AssetRow, DiagnosisRow, RecordRow, alembic_config, make_engine, make_sessionmaker, migrate
-    from app.fleet import refresh_assets
+    from app.persistence.assets import refresh_assets
+    from app.persistence.db import AssetRow, DiagnosisRow, RecordRow, alembic_config, make_engine, migrate
+    from app.persistence.sessions import make_sessionmaker
     from tests.support.fleet import SHA, diagnosis_rows
 
     url = request.getfixturevalue("fresh_postgres_url") if backend == "postgresql" else f"sqlite:///{tmp_path}/m.db"
@@ -580,7 +583,8 @@ def test_fleet_refresh_rebuilds_rows_that_older_nodes_left_stale(backend, reques
     from sqlalchemy import create_engine
 
     from app.cli import main
-    from app.db import AssetRow, DiagnosisRow, RecordRow, make_engine, make_sessionmaker, migrate
+    from app.persistence.db import AssetRow, DiagnosisRow, RecordRow, make_engine, migrate
+    from app.persistence.sessions import make_sessionmaker
     from tests.support.fleet import SHA, diagnosis_rows
 
     url = request.getfixturevalue("fresh_postgres_url") if backend == "postgresql" else f"sqlite:///{tmp_path}/r.db"

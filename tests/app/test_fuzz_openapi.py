@@ -269,7 +269,7 @@ def seed(service: Service, record: bytes) -> dict[str, list[str]]:
         assert job["status"] == "done", job
     templates = service.session.get(f"{base}/v1/templates", headers=auth, timeout=10).json()["items"]
     assert templates, "the warm template bank is not indexed"
-    from app.problems import PROBLEM_TYPES
+    from app.core.problems import PROBLEM_TYPES
 
     return {
         "diagnosis_id": [diagnosis_id],
@@ -283,7 +283,7 @@ def seed(service: Service, record: bytes) -> dict[str, list[str]]:
 
 @pytest.fixture(scope="module")
 def service(tmp_path_factory, warm_data_dir, record_bytes):
-    from app.keys import KeyStore
+    from app.access.keys import KeyStore
 
     root = tmp_path_factory.mktemp("fuzz")
     data_dir = root / "data"
@@ -320,7 +320,7 @@ def test_every_operation_holds_the_properties(case, service):
 
 # ------------------------------------------------------------------ the stateful phase
 #: steps per scenario and scenarios: POST (diagnosis, simulation, templates) then the linked poll, read and
-#: cancel (the OpenAPI links of app/openapi.py), so that cancels meet running jobs and reads meet fresh ids
+#: cancel (the OpenAPI links of app/web/openapi.py), so that cancels meet running jobs and reads meet fresh ids
 STATEFUL_EXAMPLES = int(os.environ.get("PLANETSCOPE_FUZZ_STATEFUL_EXAMPLES", "15"))
 
 
@@ -333,7 +333,7 @@ def test_stateful_post_poll_cancel_chains_hold_the_properties(service):
         for op in ops.values()
         for r in op.get("responses", {}).values()
     )
-    assert links >= 10, "the OpenAPI document lost its links (app/openapi.py LINKS)"
+    assert links >= 10, "the OpenAPI document lost its links (app/web/openapi.py LINKS)"
     Machine = SCHEMA.as_state_machine()
 
     class Workflow(Machine):  # type: ignore[misc, valid-type]

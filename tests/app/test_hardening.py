@@ -135,7 +135,7 @@ def test_a_simulation_document_is_bounded_and_its_signal_streams(service, keys):
 def test_health_routes_do_not_wait_for_a_thread(service):
     import inspect
 
-    from app.routes.operations import healthz
+    from app.web.routes.operations import healthz
 
     assert inspect.iscoroutinefunction(healthz)  # served on the loop, never queued behind in_db threads
     started = time.perf_counter()
@@ -302,7 +302,7 @@ def test_a_key_recreated_under_a_revoked_name_inherits_nothing(service, keys):
 
 
 def test_a_keys_file_without_ids_loads_with_stable_ids(tmp_path):
-    from app.keys import KeyStore, key_digest
+    from app.access.keys import KeyStore, key_digest
 
     path = tmp_path / "keys.json"
     path.write_text(

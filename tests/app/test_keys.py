@@ -7,8 +7,8 @@ import stat
 
 import pytest
 
+from app.access.keys import KeyStore, KeyStoreError, key_digest, parse_assets, parse_scopes
 from app.cli import main
-from app.keys import KeyStore, KeyStoreError, key_digest, parse_assets, parse_scopes
 
 
 def test_create_stores_only_the_digest(tmp_path):

@@ -1,21 +1,24 @@
 """The committed OpenAPI document is the one the app generates (docs/api.md: a test fails when the two differ)."""
 
 import json
+from pathlib import Path
 
-from app.openapi import DEFAULT_PATH, render
+from app.web.openapi import render
+
+DEFAULT_PATH = Path(__file__).resolve().parents[2] / "openapi" / "openapi.json"
 
 
 def test_committed_openapi_matches_the_app(tmp_path):
     from fastapi.testclient import TestClient
 
-    from app.main import create_app
-    from app.settings import Settings
+    from app.core.settings import Settings
+    from app.web.application import create_app
 
     app = create_app(Settings(data_dir=tmp_path, allowed_hosts="testserver"))
     # no lifespan needed: /openapi.json is served from the routes alone
     served = TestClient(app).get("/openapi.json").json()
     committed = json.loads(DEFAULT_PATH.read_text())
-    assert served == committed, "openapi/openapi.json is stale: run `python -m app.openapi`"
+    assert served == committed, "openapi/openapi.json is stale: run `planetscope openapi --out openapi/openapi.json`"
     assert render(served) == DEFAULT_PATH.read_text()
 
 

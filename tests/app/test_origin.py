@@ -1,7 +1,7 @@
 """Issue #26, item 3: an open service on loopback is reached through the engineer's browser.
 
 A page of another origin can post a multipart form (a CORS simple request, no preflight) to the open service,
-and a page that rebinds its own DNS name to 127.0.0.1 reads it as same-origin. ``app/origin.py`` refuses
+and a page that rebinds its own DNS name to 127.0.0.1 reads it as same-origin. ``app/web/origin.py`` refuses
 unsafe requests from another site (403 ``cross-site``) and a Host the service is not reached by (421
 ``misdirected``) on every route. Each test here failed on the code before it: the cross-site post made a
 diagnosis (201), the foreign Host was answered 200.

@@ -12,7 +12,7 @@ import pytest
 from matplotlib.colors import to_rgb
 from matplotlib.image import imread
 
-from app.plots import (
+from app.web.plots import (
     LINE_COLOURS,
     NEUTRAL_COLOUR,
     STATE_COLOURS,
@@ -145,7 +145,7 @@ def test_envelope_labels_at_12_rpm_never_overlap():
     lines = [line("carrier_harmonic", k * f_c, f"{k} f_c", k) for k in range(1, 11)]
     lines += [line("planet_pass", m * 3 * f_c, f"{m} N f_c", m) for m in range(1, 6)]
     for size in ({}, SMALL):  # the service's 1200 px and a cramped 400 px
-        from app.plots import spectrum_figure
+        from app.web.plots import spectrum_figure
 
         boxes, title = _label_boxes(spectrum_figure(f, a, lines, title="WTG-01: envelope spectrum", **size))
         _apart(boxes, title)
@@ -166,7 +166,7 @@ def test_envelope_labels_at_12_rpm_never_overlap():
 
 
 def test_many_lines_are_all_drawn_and_their_labels_never_overlap():
-    from app.plots import spectrum_figure
+    from app.web.plots import spectrum_figure
 
     f, a = spectrum()
     hz = 0.5 * np.arange(1, 81)  # 80 lines 4 px apart in a 400 px plot
@@ -180,7 +180,7 @@ def test_many_lines_are_all_drawn_and_their_labels_never_overlap():
 
 
 def test_layout_labels_rows_and_drops():
-    from app.plots import layout_labels
+    from app.web.plots import layout_labels
 
     placed = layout_labels([10, 12, 14, 16, 200], [20, 20, 20, 20, 20], 300, rows=3, gap_px=4)
     assert placed[0] == (0.0, 0) and placed[1][1] == 1 and placed[2][1] == 2 and placed[3] is None
@@ -189,7 +189,7 @@ def test_layout_labels_rows_and_drops():
 
 
 def test_evidence_window():
-    from app.plots import evidence_window
+    from app.web.plots import evidence_window
 
     op = {"carrier_hz": 0.2, "mesh_hz": 17.2}
     assert evidence_window("envelope", op) == pytest.approx((0.0, 2.5))
@@ -198,7 +198,7 @@ def test_evidence_window():
 
 
 def test_xlim_cuts_the_plot_to_the_window():
-    from app.plots import spectrum_figure
+    from app.web.plots import spectrum_figure
 
     f, a = spectrum()
     fig = spectrum_figure(

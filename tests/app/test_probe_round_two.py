@@ -32,7 +32,7 @@ def _cli(data_dir, *args: str) -> subprocess.CompletedProcess:
 @pytest.mark.parametrize("option", ["--since", "--until"])
 def test_the_commands_take_times_by_the_routes_rule(tmp_path, option):
     """`baseline set` printed an OverflowError traceback for a time whose UTC form leaves the calendar; it, and
-    `reanalyze`, now say which option and why (exit 2), as the routes do (app/times.py)."""
+    `reanalyze`, now say which option and why (exit 2), as the routes do (app/core/times.py)."""
     for stamp in FAR_TIMES:
         done = _cli(tmp_path, "baseline", "set", "WTG-01", option, stamp)
         assert done.returncode == 2, done.stderr
@@ -49,8 +49,8 @@ def _baseline_row(asset_id: str):
     """A baseline row as make_baseline makes it (its classes do not matter to how it is stored)."""
     import datetime as dt
 
-    from app.db import BaselineRow
-    from app.jobs import new_id
+    from app.persistence.db import BaselineRow
+    from app.persistence.jobrows import new_id
 
     return BaselineRow(
         id=new_id("bl"),
@@ -74,8 +74,9 @@ def test_concurrent_baseline_puts_replace_one_another(backend, request, tmp_path
 
     from sqlalchemy import func, select
 
-    from app import repository as repo
-    from app.db import BaselineRow, RetiredBaselineRow, WriteSessions, make_engine, migrate
+    from app.persistence import repository as repo
+    from app.persistence.db import BaselineRow, RetiredBaselineRow, make_engine, migrate
+    from app.persistence.sessions import WriteSessions
 
     url = request.getfixturevalue("fresh_postgres_url") if backend == "postgresql" else f"sqlite:///{tmp_path}/b.db"
     migrate(url)
@@ -154,7 +155,7 @@ def test_a_reanalysis_after_the_baseline_is_removed_keeps_what_it_was_judged_aga
     says they keep it) and the trend's degree of the loose record moved from its change (42.5 %) to its
     single-record degree (28.0 %). A re-analysis now judges each record against the baseline its outcome was
     judged against (retired, not deleted), and the records judged alone stay alone."""
-    from app.fleet import queue_reanalysis
+    from app.jobs.fleet import queue_reanalysis
     from tests.support.service import poll_job
 
     client = judged
@@ -194,7 +195,7 @@ def test_a_baseline_applies_only_to_records_of_its_own_gearbox(judged, turbine_r
     true` against another gearbox's asymmetries), with another planet count a failed diagnosis ("internal
     error: ValueError", shapes (8,) vs (7,)) on every repost. The baseline records the gearbox it was built for
     (its parameters' hash); a record of another gearbox is judged alone, and `reason` says why."""
-    from app.db import BaselineRow
+    from app.persistence.db import BaselineRow
     from model.diagnosis.templates import gearbox_hash
     from model.physics.parameters import resolve_gearbox
 
@@ -216,7 +217,7 @@ def test_a_baseline_applies_only_to_records_of_its_own_gearbox(judged, turbine_r
     assert any("Not compared with the asset's baseline" in s for s in doc["evidence"])
 
     # the first case, the rule itself: a three-planet baseline and a four-planet record
-    from app.tasks import baseline_set_aside
+    from app.jobs.tasks import baseline_set_aside
 
     base = {"id": baseline_id, "gearbox_hash": gearbox_hash(resolve_gearbox({"preset": "paper-2mw"}))}
     reason = baseline_set_aside(base, resolve_gearbox(FOUR_PLANETS))
@@ -231,7 +232,7 @@ def test_a_baseline_refusal_tells_nothing_of_other_assets_and_a_failed_record_do
     period takes its done diagnoses and leaves the others out (ids asked for by name must still be done)."""
     import datetime as dt
 
-    from app.db import DiagnosisRow
+    from app.persistence.db import DiagnosisRow
 
     client = judged
     elsewhere = client.put("/v1/assets/WTG-99/baseline", json={"diagnosis_ids": [client.base_ids[0]]})

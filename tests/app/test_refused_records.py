@@ -2,7 +2,7 @@
 
 Five white-noise uploads refused by the analysis left five files (24 MB) and five ``records`` rows with no
 diagnosis: any ingest key could fill the disk 64 MiB per 422. Now a refusal releases its record (the file, and
-the row when no diagnosis is left; app.repository.release_record) in the transaction that refuses it, and a
+the row when no diagnosis is left; app.persistence.repository.release_record) in the transaction that refuses it, and a
 sweep at start and every 10 minutes deletes what a crash left. Each test failed on the code before: the
 files and rows stayed.
 
@@ -152,7 +152,7 @@ def test_kill_9_during_refusals_leaves_nothing_after_a_restart(tmp_path, warm_da
     finally:
         server.kill()
     # the old code's leftovers: a record row and file without a diagnosis, and a file without a row
-    from app.storage import RecordStore
+    from app.persistence.blobs import RecordStore
 
     store = RecordStore(data_dir / "records")
     stray = [store.put(noise(90, 2.0)), store.put(noise(91, 2.0))]

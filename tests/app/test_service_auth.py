@@ -46,13 +46,13 @@ def started_service(
     """A started TestClient on ``root/data`` (as ``make_service``, for class-scoped fixtures)."""
     from fastapi.testclient import TestClient
 
-    from app.main import create_app
-    from app.settings import Settings
+    from app.core.settings import Settings
+    from app.web.application import create_app
 
     data_dir = root / "data"
     if warm_from is not None and not (data_dir / "templates").exists():
         shutil.copytree(warm_from / "templates", data_dir / "templates")
-    # the TestClient's Host is "testserver": the one further name these services answer (app/origin.py)
+    # the TestClient's Host is "testserver": the one further name these services answer (app/web/origin.py)
     settings = Settings(data_dir=data_dir, **{"workers": 2, "allowed_hosts": "testserver", **overrides})
     app = create_app(settings)
     with TestClient(app, client=(client_host, 50000)) as client:
@@ -66,7 +66,7 @@ class KeyRing:
     _serial = itertools.count()
 
     def __init__(self, path: Path):
-        from app.keys import KeyStore
+        from app.access.keys import KeyStore
 
         self.path = path
         self.store = KeyStore(path)
@@ -116,8 +116,8 @@ def v1_operations(app: Any) -> dict[tuple[str, str], str | None]:
 
 def _route_table() -> dict[tuple[str, str], str | None]:
     """The /v1 operations of an app built with default settings (not started, nothing written)."""
-    from app.main import create_app
-    from app.settings import Settings
+    from app.core.settings import Settings
+    from app.web.application import create_app
 
     unused = Path(tempfile.gettempdir()) / "planetscope-auth-routes-never-created"
     return v1_operations(create_app(Settings(data_dir=unused, api_keys_file=None)))
@@ -437,7 +437,7 @@ class TestKeyedService:
 
     # -------------------------------------------------------------- no key in clear
     def test_keys_never_appear_in_clear(self, keyed, posted, record_bytes, capfd):
-        from app import logs
+        from app.core import logs
 
         # JSON logs on stderr (captured by capfd) and a handler of our own on the service's logger
         saved = {
@@ -493,7 +493,7 @@ class TestKeyedService:
                 for form in forms:
                     assert form.encode() not in blob, f"the key {name!r} is stored in clear in {path}"
 
-        from app.keys import key_digest
+        from app.access.keys import key_digest
 
         text = keyed.ring.path.read_text()
         stored = json.loads(text)["keys"]

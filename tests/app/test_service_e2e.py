@@ -101,7 +101,7 @@ class Server:
 @pytest.fixture
 def service_env(tmp_path, warm_data_dir):
     """(env, api key): a data dir with the warm templates, 2 workers, sync budget 0, a keys file."""
-    from app.keys import KeyStore
+    from app.access.keys import KeyStore
 
     data_dir = tmp_path / "data"
     shutil.copytree(warm_data_dir / "templates", data_dir / "templates")
@@ -210,7 +210,7 @@ def test_serve_post_poll_restart(service_env, servers, record_bytes, tmp_path):
         served = client.get(f"{base}/openapi.json")
         assert served.status_code == 200
         assert served.json() == json.loads(OPENAPI.read_text()), (
-            "the served OpenAPI document differs from openapi/openapi.json (python -m app.openapi)"
+            "the served OpenAPI document differs from openapi/openapi.json (regenerate: planetscope openapi --out ...)"
         )
 
         code, seconds = first.terminate()

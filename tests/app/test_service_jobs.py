@@ -161,7 +161,8 @@ def test_interrupted_jobs_run_again_after_a_restart(tmp_path, warm_data_dir, rec
     """A job left 'running' by a dead process is queued again at start-up and finishes."""
     from sqlalchemy import update
 
-    from app.db import JobRow, make_engine, make_sessionmaker
+    from app.persistence.db import JobRow, make_engine
+    from app.persistence.sessions import make_sessionmaker
 
     data_dir = tmp_path / "data"
     with start_service(data_dir, warm_from=warm_data_dir, sync_budget_s=0) as client:

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from sqlalchemy import create_engine, func, inspect, select, text, update
 
-from app.db import Base, DiagnosisRow, JobRow, RecordRow, alembic_config, migrate
+from app.persistence.db import Base, DiagnosisRow, JobRow, RecordRow, alembic_config, migrate
 from tests.support.service import poll_job, post_record, wait_ready
 
 TABLES = {
@@ -144,7 +144,7 @@ def test_orm_schema_matches_migrations(db_url, engine_of):
     with engine.connect() as conn:
         context = MigrationContext.configure(conn, opts={"compare_type": True, "compare_server_default": True})
         diffs = compare_metadata(context, Base.metadata)
-    assert diffs == [], f"the ORM (app/db.py) and the migrations (app/migrations) differ: {diffs}"
+    assert diffs == [], f"the ORM (app/persistence/db.py) and app/persistence/migrations differ: {diffs}"
 
 
 # ------------------------------------------------------------------ restart keeps the data
@@ -284,7 +284,7 @@ def test_running_job_is_requeued_after_a_crash(db_url, make_service, record_byte
 
     # what a killed process leaves behind: the job claimed (running), its diagnosis pending
     engine = engine_of(db_url)
-    from app.db import utcnow
+    from app.persistence.db import utcnow
 
     with engine.connect() as conn:
         attempts_before = conn.execute(select(JobRow.attempts).where(JobRow.id == accepted["job_id"])).scalar_one()

@@ -21,9 +21,10 @@ import pytest
 from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError
 
-from app.db import JobRow, SimulationRow, WriteSessions, make_engine, migrate, utcnow
-from app.jobs.status import JobKind, JobStatus
-from app.jobs.store import JobStore, new_id, new_template_job
+from app.jobs.store import JobStore
+from app.persistence.db import JobRow, SimulationRow, make_engine, migrate, utcnow
+from app.persistence.jobrows import JobKind, JobStatus, new_id, new_template_job
+from app.persistence.sessions import WriteSessions
 from tests.support import PROJECT_ROOT
 
 
@@ -159,9 +160,9 @@ def test_a_node_claims_only_what_its_workers_can_run(shared):
         running = session.scalars(select(JobRow).where(JobRow.status == JobStatus.RUNNING)).all()
     assert len(running) == 3
 
+    from app.core.metrics import Metrics
+    from app.core.settings import Settings
     from app.jobs.runner import JobRunner
-    from app.metrics import Metrics
-    from app.settings import Settings
 
     runner = JobRunner(Settings(workers=4, reserved_diagnosis_workers=1, database_url=url), sessions, Metrics())
     assert runner.max_inflight_by_kind[JobKind.DIAGNOSIS] == 8
@@ -194,7 +195,7 @@ def test_one_active_template_job_per_bank_key(shared):
 
 def test_concurrent_bank_requests_make_one_job(shared):
     """Eight requests for one bank at once, each on its own connection (as from several nodes): one job."""
-    from app import repository as repo
+    from app.persistence import repository as repo
 
     _, sessions, _ = shared
     barrier = threading.Barrier(8)
@@ -227,7 +228,7 @@ def test_three_cold_starts_migrate_one_empty_database(fresh_postgres_url):
     from alembic.script import ScriptDirectory
     from sqlalchemy import text
 
-    from app.db import alembic_config
+    from app.persistence.db import alembic_config
 
     barrier = threading.Barrier(3)
     errors: list[BaseException] = []
@@ -259,7 +260,7 @@ PARENT = textwrap.dedent(
     import multiprocessing, sys, time
 
     def child(use_prctl):
-        from app.tasks import exit_with_parent
+        from app.jobs.tasks import exit_with_parent
         print(exit_with_parent(poll_s=0.2, use_prctl=use_prctl), flush=True)
         while True:
             time.sleep(0.1)
@@ -338,7 +339,7 @@ def test_serve_killed_leaves_no_worker_behind(tmp_path):
 def test_the_rate_is_one_bucket_for_every_node(shared):
     """Two nodes' shared buckets on one database: a key's burst of 3 is 3 requests in all, not 3 per node;
     the refusal says how long to wait, and a refused request takes nothing."""
-    from app.auth import SharedTokenBucket
+    from app.access.auth import SharedTokenBucket
 
     url, _, _ = shared
     engines = [make_engine(url), make_engine(url)]
@@ -399,9 +400,9 @@ def test_the_dispatcher_claims_again_as_soon_as_a_job_ends(shared, tmp_path):
     within a second."""
     import asyncio
 
+    from app.core.metrics import Metrics
+    from app.core.settings import Settings
     from app.jobs.runner import JobRunner
-    from app.metrics import Metrics
-    from app.settings import Settings
 
     url, sessions, _ = shared
     ids = [add_job(sessions, JobKind.DIAGNOSIS, params={"diagnosis_id": f"dg_{i}"}) for i in range(12)]
@@ -443,7 +444,7 @@ def test_the_dispatcher_claims_again_as_soon_as_a_job_ends(shared, tmp_path):
 def test_a_job_interrupted_too_often_fails_instead_of_running_again(shared, how):
     """A job that was running each time its node died MAX_INTERRUPTIONS times is failed with the reason, by the
     batch claim and by the claim of one delivery alike, and is not handed out."""
-    from app.jobs.status import MAX_INTERRUPTIONS
+    from app.persistence.jobrows import MAX_INTERRUPTIONS
 
     _, sessions, store = shared
     job_id = add_job(sessions, JobKind.SIMULATION, params={"simulation_id": "none"})

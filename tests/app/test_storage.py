@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from app.storage import RecordStore, atomic_write, sweep_temporary
+from app.persistence.blobs import RecordStore, atomic_write, sweep_temporary
 
 
 def test_put_is_content_addressed_and_idempotent(tmp_path):

@@ -2,8 +2,8 @@
 
 ``seed_fleet(sessions, assets)`` inserts, for each :class:`Asset`, ``history`` done diagnoses (a day apart, the
 newest carrying the asset's state, degree and most probable cause) with bulk INSERTs, then refreshes the fleet
-table in the same transaction with the service's own :func:`app.fleet.refresh_assets`, as a commit through the
-ORM does. Every diagnosis names one stored record row (no file: the fleet routes never read it).
+table in the same transaction with the service's own :func:`app.persistence.assets.refresh_assets`, as a commit
+through the ORM does. Every diagnosis names one stored record row (no file: the fleet routes never read it).
 
 ``fleet_server(root, assets)`` serves such a fleet from a real ``planetscope serve`` (its own process, SQLite in
 ``root/data`` or a PostgreSQL URL) with one read key on every asset.
@@ -100,8 +100,8 @@ def diagnosis_rows(asset: Asset, owner: str = "seed") -> list[dict[str, Any]]:
 
 def seed_fleet(sessions: Any, assets: Sequence[Asset], chunk: int = 2000) -> None:
     """Insert the assets' diagnoses in one transaction of ``sessions`` (a writer) and refresh their fleet rows."""
-    from app.db import DiagnosisRow, RecordRow, utcnow
-    from app.fleet import refresh_assets
+    from app.persistence.assets import refresh_assets
+    from app.persistence.db import DiagnosisRow, RecordRow, utcnow
 
     rows = [row for asset in assets for row in diagnosis_rows(asset)]
     with sessions() as session:
@@ -144,8 +144,9 @@ def fleet_server(
 
     import httpx
 
-    from app.db import WriteSessions, make_engine, migrate
-    from app.keys import KeyStore
+    from app.access.keys import KeyStore
+    from app.persistence.db import make_engine, migrate
+    from app.persistence.sessions import WriteSessions
     from tests.support.crash import Server, server_env
 
     data = Path(root) / "data"

@@ -83,13 +83,13 @@ def start_service(
     """A started TestClient on ``data_dir`` (templates copied from ``warm_from`` when given and absent)."""
     from fastapi.testclient import TestClient
 
-    from app.main import create_app
-    from app.settings import Settings
+    from app.core.settings import Settings
+    from app.web.application import create_app
 
     data_dir = Path(data_dir)
     if warm_from is not None and not (data_dir / "templates").exists():
         shutil.copytree(Path(warm_from) / "templates", data_dir / "templates")
-    # the TestClient's Host is "testserver": the one further name these services answer (app/origin.py)
+    # the TestClient's Host is "testserver": the one further name these services answer (app/web/origin.py)
     settings = Settings(data_dir=data_dir, **{"workers": 2, "allowed_hosts": "testserver", **overrides})
     app = create_app(settings)
     with TestClient(app, client=(client_host, 50000)) as client:

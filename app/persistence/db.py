@@ -1,0 +1,307 @@
+"""Persistence: the SQLAlchemy 2 schema and engine (SQLite in the data directory by default, PostgreSQL by URL).
+
+The schema is created and upgraded by Alembic (``app/persistence/migrations``); the ORM
+classes here are its Python face. Raw records are not in the database: they
+are content-addressed files (:mod:`app.persistence.blobs`), and a row names them by
+their SHA-256.
+
+SQLite runs in WAL mode with ``synchronous=FULL``, so a committed row is on
+disk before the service answers 2xx (docs/api.md: "stores the raw record and its
+metadata durably before it answers").
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    Integer,
+    String,
+    Text,
+    TypeDecorator,
+    UniqueConstraint,
+    create_engine,
+    event,
+    text,
+)
+from sqlalchemy.engine import Engine
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+
+def utcnow() -> dt.datetime:
+    return dt.datetime.now(dt.UTC)
+
+
+class UTCDateTime(TypeDecorator):
+    """A timezone-aware UTC datetime stored as naive UTC (SQLite has no zones; PostgreSQL gets the same)."""
+
+    impl = DateTime
+    cache_ok = True
+
+    def process_bind_param(self, value: dt.datetime | None, dialect: Any) -> dt.datetime | None:
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            raise ValueError("naive datetimes are not stored; give a zone")
+        return value.astimezone(dt.UTC).replace(tzinfo=None)
+
+    def process_result_value(self, value: dt.datetime | None, dialect: Any) -> dt.datetime | None:
+        if value is None:
+            return None
+        return value.replace(tzinfo=dt.UTC)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class RecordRow(Base):
+    """A stored raw record: one file per distinct content."""
+
+    __tablename__ = "records"
+    sha256: Mapped[str] = mapped_column(String(64), primary_key=True)
+    size_bytes: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class DiagnosisRow(Base):
+    __tablename__ = "diagnoses"
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    asset_id: Mapped[str] = mapped_column(String(64), index=True)
+    measured_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    received_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    status: Mapped[str] = mapped_column(String(16), index=True)  # pending | done | failed
+    state: Mapped[str | None] = mapped_column(String(16), index=True)  # normal | watch | alarm
+    degree_percent: Mapped[float | None] = mapped_column(Float)
+    record_sha256: Mapped[str] = mapped_column(ForeignKey("records.sha256"))
+    record_info: Mapped[dict] = mapped_column(JSON)
+    request_metadata: Mapped[dict] = mapped_column(JSON)
+    result: Mapped[dict | None] = mapped_column(JSON)
+    error: Mapped[dict | None] = mapped_column(JSON)
+    dedup_key: Mapped[str] = mapped_column(String(64), unique=True)  # sha256(asset, measured_at, content)
+    idempotency_owner: Mapped[str] = mapped_column(String(64))
+    idempotency_key: Mapped[str | None] = mapped_column(String(255))
+    job_id: Mapped[str | None] = mapped_column(String(40))
+    template_set_id: Mapped[str | None] = mapped_column(String(64))
+    owner: Mapped[str] = mapped_column(String(64))
+    #: the earlier outcomes of this record, newest last, each replaced by a re-analysis (planetscope reanalyze)
+    history: Mapped[list | None] = mapped_column(JSON)
+    #: a correction (POST /v1/diagnoses/{id}/corrections): the diagnosis of the same stored record whose metadata
+    #: this one corrects, and the metadata fields it changed; ``superseded_by`` names the correction of this one
+    #: (a superseded diagnosis stays readable, but is no longer the asset's reading)
+    supersedes: Mapped[str | None] = mapped_column(String(40))
+    superseded_by: Mapped[str | None] = mapped_column(String(40))
+    corrected_fields: Mapped[list | None] = mapped_column(JSON)
+    __table_args__ = (
+        UniqueConstraint("idempotency_owner", "idempotency_key", name="uq_diagnoses_idempotency"),
+        # one correction per diagnosis, whatever the number of nodes correcting it at once (NULLs are distinct)
+        Index("uq_diagnoses_supersedes", "supersedes", unique=True),
+        Index("ix_diagnoses_asset_measured", "asset_id", "measured_at", "id"),
+        Index("ix_diagnoses_measured", "measured_at", "id"),
+    )
+
+
+class AssetRow(Base):
+    """The fleet: one row per asset with its latest diagnosis's summary (``GET /v1/assets``).
+
+    Derived from ``diagnoses`` only, never written by a route: :mod:`app.jobs.fleet` recomputes the rows of the
+    assets whose diagnoses a transaction changed, in that transaction, just before it commits. So the fleet
+    view is one indexed query of this table, filtered, sorted and counted in SQL, whatever the fleet's size
+    and history."""
+
+    __tablename__ = "assets"
+    asset_id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    diagnoses: Mapped[int] = mapped_column(Integer)
+    latest_diagnosis_id: Mapped[str] = mapped_column(String(40))
+    latest_measured_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    #: as served: the latest diagnosis's state when it is done (null: no verdict), else its status
+    state: Mapped[str | None] = mapped_column(String(16))
+    #: the order of severity (app.persistence.assets.STATE_RANK): alarm 5, watch 4, normal 3, pending 2, failed 1,
+    #: no verdict 0
+    state_rank: Mapped[int] = mapped_column(Integer)
+    degree_percent: Mapped[float | None] = mapped_column(Float)
+    #: degree_percent, or app.persistence.assets.NO_DEGREE when there is none: the sort key (below any degree,
+    #: never null)
+    degree_rank: Mapped[float] = mapped_column(Float)
+    interval_percent: Mapped[list | None] = mapped_column(JSON)
+    cause: Mapped[str | None] = mapped_column(String(32))
+    cause_probability: Mapped[float | None] = mapped_column(Float)
+    __table_args__ = (
+        Index("ix_assets_severity", "state_rank", "degree_rank", "asset_id"),
+        Index("ix_assets_degree", "degree_rank", "state_rank", "asset_id"),
+        Index("ix_assets_latest", "latest_measured_at", "asset_id"),
+    )
+
+
+class JobRow(Base):
+    __tablename__ = "jobs"
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    kind: Mapped[str] = mapped_column(String(16))  # diagnosis | template | simulation
+    status: Mapped[str] = mapped_column(String(16), index=True)  # queued | running | done | failed | cancelled
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    params: Mapped[dict] = mapped_column(JSON)
+    result_url: Mapped[str | None] = mapped_column(String(255))
+    error: Mapped[dict | None] = mapped_column(JSON)
+    dedup_key: Mapped[str | None] = mapped_column(String(64), index=True)
+    depends_on: Mapped[str | None] = mapped_column(String(40), index=True)
+    owner: Mapped[str] = mapped_column(String(64))
+    asset_id: Mapped[str | None] = mapped_column(String(64))
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    started_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    finished_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    #: the node (service or worker process) whose attempt runs the job, and when it last said it still does:
+    #: a running job whose heartbeat is older than PLANETSCOPE_LEASE_S is queued again by any node
+    node_id: Mapped[str | None] = mapped_column(String(64))
+    heartbeat_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime)
+    __table_args__ = (
+        # one queued or running build per bank key, whatever the number of nodes asking at once
+        Index(
+            "uq_jobs_active_template",
+            "dedup_key",
+            unique=True,
+            sqlite_where=text("kind = 'template' AND status IN ('queued', 'running')"),
+            postgresql_where=text("kind = 'template' AND status IN ('queued', 'running')"),
+        ),
+    )
+
+
+class SimulationRow(Base):
+    __tablename__ = "simulations"
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    status: Mapped[str] = mapped_column(String(16))  # pending | done | failed
+    params: Mapped[dict] = mapped_column(JSON)
+    summary: Mapped[dict | None] = mapped_column(JSON)
+    error: Mapped[dict | None] = mapped_column(JSON)
+    job_id: Mapped[str | None] = mapped_column(String(40))
+    owner: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class TemplateSetRow(Base):
+    """The index of the template cache: one row per bank file, so that lookups never scan the directory."""
+
+    __tablename__ = "template_sets"
+    id: Mapped[str] = mapped_column(String(64), primary_key=True)  # the bank key
+    gearbox_hash: Mapped[str] = mapped_column(String(64), index=True)
+    gearbox_name: Mapped[str | None] = mapped_column(String(64))
+    speed_rpm: Mapped[float] = mapped_column(Float)
+    power_kw: Mapped[float] = mapped_column(Float)
+    fs_hz: Mapped[float] = mapped_column(Float)
+    duration_s: Mapped[float] = mapped_column(Float)
+    degrees: Mapped[list] = mapped_column(JSON)
+    degrees_key: Mapped[str] = mapped_column(Text)
+    model_version: Mapped[str] = mapped_column(String(16))
+    analysis_version: Mapped[str] = mapped_column(String(16))
+    build_seconds: Mapped[float] = mapped_column(Float)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class RateBucketRow(Base):
+    """A key's request bucket shared by every API node (PLANETSCOPE_QUEUE=procrastinate; app.access.auth)."""
+
+    __tablename__ = "rate_buckets"
+    key_id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    tokens: Mapped[float] = mapped_column(Float)
+    updated_s: Mapped[float] = mapped_column(Float)  # the database server's clock, seconds since the epoch
+    admitted: Mapped[bool] = mapped_column(Boolean)
+
+
+class BaselineRow(Base):
+    """An asset's own healthy reference (one per asset): per operating class, the mean and scatter of its fault
+    lines and transfer-path bands (:mod:`model.diagnosis.baseline`)."""
+
+    __tablename__ = "baselines"
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    asset_id: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    created_by: Mapped[str] = mapped_column(String(64))
+    gearbox_hash: Mapped[str] = mapped_column(String(64))
+    selection: Mapped[dict] = mapped_column(JSON)  # how the records were chosen
+    classes: Mapped[dict] = mapped_column(JSON)  # operating class -> ClassBaseline json
+    diagnosis_ids: Mapped[list] = mapped_column(JSON)
+    __table_args__ = (UniqueConstraint("asset_id", name="uq_baselines_asset"),)
+
+
+class RetiredBaselineRow(Base):
+    """A baseline replaced or removed (``retired_at``), kept so that a re-analysis of a diagnosis judged against
+    it is judged against it again (``planetscope reanalyze``); never served as the asset's baseline."""
+
+    __tablename__ = "retired_baselines"
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    asset_id: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    created_by: Mapped[str] = mapped_column(String(64))
+    gearbox_hash: Mapped[str] = mapped_column(String(64))
+    selection: Mapped[dict] = mapped_column(JSON)
+    classes: Mapped[dict] = mapped_column(JSON)
+    diagnosis_ids: Mapped[list] = mapped_column(JSON)
+    retired_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    __table_args__ = (Index("ix_retired_baselines_asset", "asset_id"),)
+
+
+def make_engine(url: str) -> Engine:
+    """An engine for ``url``; SQLite gets WAL, full fsync, foreign keys and a 30 s busy timeout."""
+    if url.startswith("sqlite"):
+        path = url.split("///", 1)[-1]
+        if path and path != ":memory:":
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+        engine = create_engine(
+            url, connect_args={"timeout": 30, "check_same_thread": False}, pool_size=8, max_overflow=16
+        )
+
+        @event.listens_for(engine, "connect")
+        def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
+            cursor = dbapi_connection.cursor()
+            cursor.execute("PRAGMA journal_mode=WAL")
+            cursor.execute("PRAGMA synchronous=FULL")
+            cursor.execute("PRAGMA foreign_keys=ON")
+            cursor.execute("PRAGMA busy_timeout=30000")
+            cursor.close()
+
+        return engine
+    return create_engine(url, pool_pre_ping=True, pool_size=8, max_overflow=16)
+
+
+#: the PostgreSQL advisory lock key that serialises migrations (any 64-bit number of our own: "plnt" "mgrt")
+MIGRATION_LOCK = 0x706C6E74_6D677274
+
+
+def migrate(url: str) -> None:
+    """Create or upgrade the schema to the newest Alembic revision.
+
+    On PostgreSQL the upgrade runs in one transaction under a transaction-level advisory lock, so that nodes
+    starting at once on an empty database migrate one after the other (the later ones find the schema at head
+    and do nothing) instead of racing to create the same tables. SQLite serialises writers by itself.
+    """
+    from alembic import command
+
+    config = alembic_config(url)
+    if url.startswith("sqlite"):
+        command.upgrade(config, "head")
+        return
+    engine = make_engine(url)
+    try:
+        with engine.begin() as connection:
+            connection.exec_driver_sql(f"SELECT pg_advisory_xact_lock({MIGRATION_LOCK})")
+            config.attributes["connection"] = connection
+            command.upgrade(config, "head")
+    finally:
+        engine.dispose()
+
+
+def alembic_config(url: str) -> Any:
+    from alembic.config import Config
+
+    config = Config()
+    config.set_main_option("script_location", str(Path(__file__).parent / "migrations"))
+    config.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
+    return config

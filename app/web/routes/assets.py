@@ -1,0 +1,292 @@
+"""The fleet (``/v1/assets``), the recent trends of many turbines at once (``/v1/assets/trends``), one turbine's
+trend (``/v1/assets/{asset_id}/trend``) and its baseline."""
+
+from __future__ import annotations
+
+import asyncio
+import datetime as dt
+import math
+import re
+from typing import Annotated, Any, get_args
+
+from fastapi import APIRouter, Query, Request
+from fastapi.responses import Response
+from pydantic import StringConstraints
+
+from app.access.auth import Principal
+from app.core.problems import Problem, field_problem
+from app.core.times import ServiceTime
+from app.jobs.baselines import BaselineProblem, baseline_document, make_baseline
+from app.persistence import repository as repo
+from app.web.deps import AnyKey, ReadKey, SettingsDep
+from app.web.documents import asset_summary, recent_point, trend_point
+from app.web.routes.common import (
+    PNG_RESPONSE,
+    PROBLEM_RESPONSES,
+    decode_cursor,
+    encode_cursor,
+    in_db,
+    in_utc,
+    list_limit,
+    wants_png,
+)
+from app.web.schemas import (
+    ASSET_PATTERN,
+    AssetList,
+    Baseline,
+    BaselineRequest,
+    CauseName,
+    FleetSort,
+    FleetState,
+    RecentTrends,
+    Trend,
+)
+
+router = APIRouter(prefix="/v1", tags=["assets"])
+
+
+@router.get(
+    "/assets/{asset_id}/trend",
+    response_model=Trend,
+    summary="severity and key features of one turbine over time (oldest first)",
+    responses={
+        **PNG_RESPONSE,
+        406: PROBLEM_RESPONSES[422] | {"description": "neither JSON nor PNG accepted"},
+        **PROBLEM_RESPONSES,
+    },
+)
+async def get_trend(
+    request: Request,
+    asset_id: str,
+    principal: ReadKey,
+    since: Annotated[ServiceTime | None, Query()] = None,
+    until: Annotated[ServiceTime | None, Query()] = None,
+    limit: Annotated[int, Query(ge=1, le=5000, description="the newest this many points")] = 500,
+) -> Any:
+    principal.check_asset(asset_id)
+    png = wants_png(request)
+    rows = await in_db(request, repo.trend_rows, asset_id, since, until, limit)
+    base = await in_db(request, repo.get_baseline, asset_id)
+    points = [trend_point(row) for row in rows]
+    if not points and not png:
+        raise Problem(404, f"no diagnoses of asset {asset_id!r}")
+    baseline = (
+        {"id": base.id, "created_at": base.created_at, "classes": sorted(base.classes)} if base is not None else None
+    )
+    if png:
+        from app.web.plots import render_trend_png
+
+        image = await asyncio.to_thread(render_trend_png, points, asset_id=asset_id, baseline=baseline)
+        return Response(image, media_type="image/png")
+    return Trend.model_validate({"asset_id": asset_id, "points": points, "baseline": baseline})
+
+
+#: the most assets of one ``GET /v1/assets/trends`` (its URL stays under 8 KiB: 100 ids of 64 characters)
+MAX_TREND_ASSETS = 100
+#: the cursor's value types, by sort key (a datetime travels as its ISO form)
+_CURSOR_TYPES: dict[str, tuple[type, ...]] = {
+    "state": (int,),
+    "degree": (int, float),
+    "asset_id": (str,),
+    "latest_measured_at": (str,),
+    "diagnoses": (int,),
+    "cause": (str,),
+}
+
+
+def _fleet_after(cursor: str, sort: str) -> list[Any]:
+    """The sort values a ``GET /v1/assets`` cursor carries; a 422 naming ``cursor`` unless this service gave it
+    for the same sort."""
+    raw = decode_cursor(cursor)
+    names = list(dict.fromkeys([sort.lstrip("-"), "state", "degree", "asset_id"]))
+    values = raw.get("k")
+    if raw.get("s") != sort:
+        given = raw.get("s")
+        raise field_problem("cursor", f"given for the sort {given!r}, not {sort!r}; start again", prefix=("query",))
+    not_ours = field_problem("cursor", "not a cursor this service gave; pass next_cursor unchanged", prefix=("query",))
+    if not isinstance(values, list) or len(values) != len(names):
+        raise not_ours
+    out: list[Any] = []
+    for name, value in zip(names, values, strict=True):
+        number = isinstance(value, (int, float)) and not isinstance(value, bool)
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, _CURSOR_TYPES[name])
+            or (number and not (math.isfinite(value) and abs(value) <= 2**53))
+        ):
+            raise not_ours
+        if (name == "asset_id" and not re.fullmatch(ASSET_PATTERN, value)) or (
+            name == "cause" and value not in ("", *get_args(CauseName))
+        ):
+            raise not_ours
+        if name == "latest_measured_at":
+            try:
+                value = in_utc(dt.datetime.fromisoformat(value))
+            except ValueError:
+                value = None
+            if value is None:
+                raise not_ours
+        out.append(float(value) if name == "degree" else value)
+    return out
+
+
+@router.get(
+    "/assets",
+    summary="the fleet: each asset's latest state, degree and cause; filtered, sorted and paged, with counts per state",
+    responses=PROBLEM_RESPONSES,
+)
+async def list_assets(
+    request: Request,
+    settings: SettingsDep,
+    principal: ReadKey,
+    state: Annotated[
+        list[FleetState] | None,
+        Query(max_length=6, description="only assets in these states (repeat for several)"),
+    ] = None,
+    cause: Annotated[
+        list[CauseName] | None,
+        Query(max_length=5, description="only assets whose latest diagnosis has this most probable cause"),
+    ] = None,
+    min_degree_percent: Annotated[
+        float | None,
+        Query(ge=-100, le=100, allow_inf_nan=False, description="only assets with a degree at or above this [%]"),
+    ] = None,
+    asset_prefix: Annotated[
+        str | None,
+        Query(
+            min_length=1,
+            max_length=64,
+            pattern=r"^[A-Za-z0-9._-]+$",
+            description="only assets whose id begins with this, in any letter case",
+        ),
+    ] = None,
+    sort: Annotated[
+        FleetSort,
+        Query(
+            description="the order: a key, ascending, or `-` and the key, descending; ties go to the most severe "
+            "state, the highest degree, then the asset id. The default puts an alarm on top"
+        ),
+    ] = "-state",
+    limit: Annotated[int, Query(ge=1)] = 100,
+    cursor: Annotated[str | None, Query(max_length=512)] = None,
+) -> AssetList:
+    list_limit(limit, settings)
+    after = _fleet_after(cursor, sort) if cursor else None
+    where = repo.FleetFilter(
+        assets=principal.assets,
+        states=tuple(dict.fromkeys(state)) if state else None,
+        causes=tuple(dict.fromkeys(cause)) if cause else None,
+        min_degree_percent=min_degree_percent,
+        asset_prefix=asset_prefix,
+    )
+    rows, next_cursor, counts = await in_db(request, repo.fleet_with_counts, where, sort, limit, after)
+    total = sum(n for name, n in counts.items() if where.states is None or name in where.states)
+    return AssetList.model_validate(
+        {
+            "items": [asset_summary(row, baseline) for row, baseline in rows],
+            "next_cursor": encode_cursor(next_cursor) if next_cursor else None,
+            "total": total,
+            "counts": counts,
+        }
+    )
+
+
+@router.get(
+    "/assets/trends",
+    response_model=RecentTrends,
+    summary="the newest points of several assets' trends in one request (the fleet's sparklines)",
+    responses=PROBLEM_RESPONSES,
+)
+async def get_recent_trends(
+    request: Request,
+    principal: ReadKey,
+    asset_id: Annotated[
+        list[Annotated[str, StringConstraints(pattern=ASSET_PATTERN)]],
+        Query(min_length=1, max_length=MAX_TREND_ASSETS, description="the assets (repeat: `asset_id=A&asset_id=B`)"),
+    ],
+    limit: Annotated[int, Query(ge=1, le=100, description="the newest this many points of each asset")] = 30,
+) -> Any:
+    assets = list(dict.fromkeys(asset_id))
+    for asset in assets:
+        principal.check_asset(asset)
+    trends = await in_db(request, repo.recent_trends, assets, limit)
+    return RecentTrends.model_validate(
+        {"items": [{"asset_id": asset, "points": [recent_point(row) for row in trends[asset]]} for asset in assets]}
+    )
+
+
+# ------------------------------------------------------------------ baselines
+def _may_set_baseline(principal: Principal, asset_id: str) -> None:
+    """Setting or clearing a baseline: an admin key, or an ingest key granted the asset."""
+    principal.check_asset(asset_id)
+    if not (principal.has_scope("admin") or principal.has_scope("ingest")):
+        raise Problem(
+            403, f"the key {principal.name!r} needs the 'ingest' scope on {asset_id!r} (or 'admin') to set its baseline"
+        )
+
+
+def _baseline_problem(exc: BaselineProblem) -> Problem:
+    errors = [{"loc": ["body", "diagnosis_ids"], "msg": exc.message}]
+    errors += [{"loc": ["body", "diagnosis_ids", d], "msg": "cannot serve in this baseline"} for d in exc.diagnosis_ids]
+    return Problem(422, f"diagnosis_ids: {exc.message}", errors=errors)
+
+
+@router.put(
+    "/assets/{asset_id}/baseline",
+    status_code=201,
+    response_model=Baseline,
+    summary="set the asset's own healthy baseline from its done diagnoses (admin, or ingest on the asset)",
+    responses=PROBLEM_RESPONSES,
+)
+async def put_baseline(request: Request, asset_id: str, body: BaselineRequest, principal: AnyKey) -> Any:
+    _may_set_baseline(principal, asset_id)
+    by_ids = body.diagnosis_ids is not None
+    if by_ids == (body.since is not None or body.until is not None):
+        raise field_problem(
+            "diagnosis_ids",
+            "give either diagnosis_ids or a period (since, until), not both or neither",
+            prefix=("body",),
+        )
+    selection = (
+        {"diagnosis_ids": body.diagnosis_ids}
+        if by_ids
+        else {
+            "since": body.since.isoformat() if body.since else None,
+            "until": body.until.isoformat() if body.until else None,
+        }
+    )
+    rows = await in_db(request, repo.baseline_candidates, asset_id, body.diagnosis_ids, body.since, body.until)
+    try:
+        row = await asyncio.to_thread(make_baseline, rows, asset_id, selection, principal.name, body.diagnosis_ids)
+    except BaselineProblem as exc:
+        raise _baseline_problem(exc) from None
+    row = await in_db(request, repo.put_baseline, row, write=True)
+    return Baseline.model_validate(baseline_document(row, rows))
+
+
+@router.get(
+    "/assets/{asset_id}/baseline",
+    summary="the asset's baseline and the records it rests on",
+    responses=PROBLEM_RESPONSES,
+)
+async def get_baseline(request: Request, asset_id: str, principal: ReadKey) -> Baseline:
+    principal.check_asset(asset_id)
+    row = await in_db(request, repo.get_baseline, asset_id)
+    if row is None:
+        raise Problem(404, f"asset {asset_id!r} has no baseline")
+    records = await in_db(request, repo.baseline_candidates, asset_id, list(row.diagnosis_ids), None, None)
+    return Baseline.model_validate(baseline_document(row, records))
+
+
+@router.delete(
+    "/assets/{asset_id}/baseline",
+    status_code=204,
+    response_class=Response,
+    summary="remove the asset's baseline (admin, or ingest on the asset)",
+    responses=PROBLEM_RESPONSES,
+)
+async def delete_baseline(request: Request, asset_id: str, principal: AnyKey) -> Response:
+    _may_set_baseline(principal, asset_id)
+    if not await in_db(request, repo.delete_baseline, asset_id, write=True):
+        raise Problem(404, f"asset {asset_id!r} has no baseline")
+    return Response(status_code=204)
