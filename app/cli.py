@@ -562,7 +562,7 @@ def _cmd_correct(args: argparse.Namespace) -> int:
         print(json.dumps(summary), flush=True)
         if not args.wait:
             return 0
-        if row.status == "pending":
+        if row.status == "pending" and row.job_id is not None:
             code = _follow(writer, [row.job_id], "correction", poll_s=1.0)
             if code == 3:
                 return 3
@@ -571,7 +571,7 @@ def _cmd_correct(args: argparse.Namespace) -> int:
         if done is None:
             print(f"error: diagnosis {row.id} is gone (refused and discarded meanwhile)", file=sys.stderr)
             return 2
-        if created and done.status == "failed" and (done.error or {}).get("field"):
+        if created and done.status == "failed" and done.error and done.error.get("field"):
             # refused by the analysis while the command waited: not kept, as the route's 422
             with writer() as session:
                 repo.discard_diagnosis(session, done.id, records)
@@ -972,6 +972,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--quiet", action="store_true", help="no progress bars (they are drawn only on a terminal anyway)"
     )
+    parser.add_argument("--debug", action="store_true", help="on a failure, the Python traceback instead of one line")
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser(
         "simulate",
@@ -1185,13 +1186,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: {_flag_for(parser, exc.field)}: {_in_flags(exc.message)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Exception as exc:
-        from sqlalchemy.exc import OperationalError
-
-        if not isinstance(exc, OperationalError):
+        if args.debug:
             raise
-        reason = str(exc.orig).strip().splitlines()[0] if exc.orig is not None else type(exc).__name__
-        print(f"error: PLANETSCOPE_DATABASE_URL: the database cannot be reached ({reason})", file=sys.stderr)
+        print(f"error: {_failure(exc)} (--debug shows the traceback)", file=sys.stderr)
         return EXIT_FAILED
+
+
+def _failure(exc: BaseException) -> str:
+    """One line for a failure while working: what failed, without a traceback."""
+    from sqlalchemy.exc import OperationalError
+
+    if isinstance(exc, OperationalError):
+        reason = str(exc.orig).strip().splitlines()[0] if exc.orig is not None else type(exc).__name__
+        return f"PLANETSCOPE_DATABASE_URL: the database cannot be reached ({reason})"
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
 if __name__ == "__main__":  # pragma: no cover

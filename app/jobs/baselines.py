@@ -73,7 +73,9 @@ def make_baseline(
     box = next(iter(boxes.values()))
     planets = box.gears.planets
     try:
-        readings = [bl.reading(r.id, r.result, planets, box.rated_speed_rpm, box.rated_power_w / 1e3) for r in rows]
+        readings = [
+            bl.reading(r.id, r.result or {}, planets, box.rated_speed_rpm, box.rated_power_w / 1e3) for r in rows
+        ]
         classes = bl.build(readings, planets)
     except bl.BaselineRefused as exc:
         raise BaselineProblem(exc.message, exc.diagnosis_ids) from None

@@ -80,7 +80,7 @@ def check_cost(
             f"{gearbox_field}.gears.planets": gearbox.gears.planets / REFERENCE["planets"],
             samples_field: cost.steps / REFERENCE["steps"],
         }
-        field = max(factors, key=factors.get)
+        field = max(factors, key=lambda name: factors[name])
         raise InputError(
             field,
             f"the simulation would take about {cost.seconds:.0f} s of a worker "

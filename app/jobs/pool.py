@@ -142,16 +142,14 @@ class WorkerPool:
 
     def start(self) -> None:
         self.executor = self._new_executor()
-        self._warm = asyncio.create_task(self._warm_up(time.monotonic()), name="pool-warm-up")
+        self._warm = asyncio.create_task(self._warm_up(self.executor, time.monotonic()), name="pool-warm-up")
 
-    async def _warm_up(self, started: float) -> None:
+    async def _warm_up(self, executor: ProcessPool, started: float) -> None:
         """Load the compiled model in every worker before the first request (readiness waits for it)."""
         try:
             # each worker warms in its initializer, before its first task (so does one started in place of a
             # terminated one): the warm-up task itself takes milliseconds
-            await asyncio.gather(
-                *[asyncio.wrap_future(self.executor.schedule(tasks.warm_up)) for _ in range(self.workers)]
-            )
+            await asyncio.gather(*[asyncio.wrap_future(executor.schedule(tasks.warm_up)) for _ in range(self.workers)])
             # so the time is the pool's since its start, what readiness waited
             log.info("worker pool warm", extra={"workers": self.workers, "seconds": time.monotonic() - started})
         except Exception:  # noqa: BLE001 - reported by /readyz
@@ -188,6 +186,8 @@ class WorkerPool:
         priority = PRIORITY.get(kind, 9)
         await self.gate.acquire(priority)
         try:
+            if self.executor is None:
+                raise BrokenProcessPool("the worker pool is stopped")
             future = self.executor.schedule(fn, args=args, timeout=timeout)
             try:
                 return await asyncio.shield(asyncio.wrap_future(future))

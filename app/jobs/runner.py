@@ -18,6 +18,7 @@ import os
 import socket
 import time
 import uuid
+from collections.abc import Awaitable, Callable
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
@@ -80,7 +81,7 @@ class JobRunner:
             #: does not wait for a claim's round trip between two diagnoses); simulations, builds and
             #: re-analyses together up to the workers not reserved for diagnoses, so a warm diagnosis queued
             #: behind 30 builds is still claimed at once (each build holds its claim until done)
-            self.max_inflight_by_kind = {
+            self.max_inflight_by_kind: dict[str, int] = {
                 JobKind.DIAGNOSIS: PIPELINE * self.workers,
                 JobKind.TEMPLATE: self.background_slots,
                 JobKind.SIMULATION: self.background_slots,
@@ -272,13 +273,7 @@ class JobRunner:
                     self._tasks[claim.id] = task
                     self._kinds[claim.id] = claim.kind
                     self._claims[claim.id] = claim
-                    task.add_done_callback(
-                        lambda _t, jid=claim.id: (
-                            self._tasks.pop(jid, None),
-                            self._kinds.pop(jid, None),
-                            self._claims.pop(jid, None),
-                        )
-                    )
+                    task.add_done_callback(self._forget(claim.id))
                 self.metrics.queue_depth_hint(self.pool.waiting)
             except asyncio.CancelledError:
                 raise
@@ -310,8 +305,18 @@ class JobRunner:
             self._claims.pop(claim.id, None)
             self.wake()
 
+    def _forget(self, job_id: str) -> Callable[[asyncio.Task], None]:
+        """The done-callback of a claimed job's task: this node no longer runs it."""
+
+        def forget(_task: asyncio.Task) -> None:
+            self._tasks.pop(job_id, None)
+            self._kinds.pop(job_id, None)
+            self._claims.pop(job_id, None)
+
+        return forget
+
     async def _run(self, claim: Claim) -> None:
-        handlers = {
+        handlers: dict[str, Callable[[Claim], Awaitable[None]]] = {
             JobKind.DIAGNOSIS: self._run_diagnosis,
             JobKind.TEMPLATE: self._run_template,
             JobKind.SIMULATION: self._run_simulation,

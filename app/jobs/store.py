@@ -13,9 +13,10 @@ import datetime as dt
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 from sqlalchemy import and_, or_, select, update
+from sqlalchemy.engine import CursorResult
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -33,6 +34,11 @@ from app.persistence.jobrows import (
 )
 
 Sessions = Callable[[], AbstractContextManager[Session]]
+
+
+def _changed(session: Session, statement: Any) -> int:
+    """How many rows an UPDATE changed (its cursor's rowcount)."""
+    return cast(CursorResult, session.execute(statement)).rowcount or 0
 
 
 @dataclass(frozen=True)
@@ -106,9 +112,12 @@ class JobStore:
         if node is not None:
             query = query.where(JobRow.node_id == node, JobRow.depends_on.is_(None))
         with self.sessions() as session:
-            count = session.execute(
-                query.values(status=JobStatus.QUEUED, depends_on=None, started_at=None, node_id=None, heartbeat_at=None)
-            ).rowcount
+            count = _changed(
+                session,
+                query.values(
+                    status=JobStatus.QUEUED, depends_on=None, started_at=None, node_id=None, heartbeat_at=None
+                ),
+            )
             session.commit()
         return count or 0
 
@@ -119,7 +128,8 @@ class JobStore:
         now = utcnow()
         with self.sessions() as session:
             for claim in claims:
-                held = session.execute(
+                held = _changed(
+                    session,
                     update(JobRow)
                     .where(
                         JobRow.id == claim.id,
@@ -128,8 +138,8 @@ class JobStore:
                         JobRow.node_id == node,
                     )
                     .values(heartbeat_at=now)
-                    .execution_options(synchronize_session=False)
-                ).rowcount
+                    .execution_options(synchronize_session=False),
+                )
                 if not held:
                     lost.append(claim.id)
             session.commit()
@@ -140,7 +150,8 @@ class JobStore:
         partitioned node); how many. A diagnosis that waits on a build holds no worker and is left waiting."""
         cutoff = utcnow() - dt.timedelta(seconds=lease_s)
         with self.sessions() as session:
-            count = session.execute(
+            count = _changed(
+                session,
                 update(JobRow)
                 .where(
                     JobRow.status == JobStatus.RUNNING,
@@ -153,8 +164,8 @@ class JobStore:
                     ),
                 )
                 .values(status=JobStatus.QUEUED, started_at=None, node_id=None, heartbeat_at=None)
-                .execution_options(synchronize_session=False)
-            ).rowcount
+                .execution_options(synchronize_session=False),
+            )
             session.commit()
         return count or 0
 
@@ -177,7 +188,7 @@ class JobStore:
         failed: list[str] = []
         room = room if room is not None else {kind: limit for kind in JobKind}
         with self.sessions() as session:
-            rows = []
+            rows: list[JobRow] = []
             for kind in JobKind:
                 take = min(limit, room.get(kind, 0))
                 if take > 0:
@@ -202,12 +213,13 @@ class JobStore:
                     continue
                 attempt = row.attempts + 1
                 now = utcnow()
-                done = session.execute(
+                done = _changed(
+                    session,
                     update(JobRow)
                     .where(JobRow.id == row.id, JobRow.status == JobStatus.QUEUED, JobRow.attempts == row.attempts)
                     .values(status=JobStatus.RUNNING, started_at=now, attempts=attempt, node_id=node, heartbeat_at=now)
-                    .execution_options(synchronize_session=False)
-                ).rowcount
+                    .execution_options(synchronize_session=False),
+                )
                 if done:
                     claimed.append(Claim(row.id, row.kind, row.params, row.owner, row.asset_id, attempt))
             session.commit()
@@ -273,7 +285,7 @@ class JobStore:
             job = self._held(session, claim)
             if job is None:  # cancelled meanwhile, or another attempt holds it
                 return []
-            row = session.get(DiagnosisRow, diagnosis_id)
+            row = session.get_one(DiagnosisRow, diagnosis_id)  # the job's own diagnosis: deleted with it
             if claim.kind == JobKind.REANALYSIS and row.result is not None:
                 bank = session.get(TemplateSetRow, row.template_set_id) if row.template_set_id else None
                 previous = {
@@ -392,8 +404,8 @@ class JobStore:
     def simulation_done(self, claim: Claim, simulation_id: str, summary: dict[str, Any]) -> list[str]:
         with self.sessions() as session:
             release_quota_waiters(session, claim.id)
-            job = session.get(JobRow, claim.id)
-            sim = session.get(SimulationRow, simulation_id)
+            job = session.get_one(JobRow, claim.id)
+            sim = session.get_one(SimulationRow, simulation_id)
             if summary.get("cancelled") or job.status == JobStatus.CANCELLED:
                 sim.status, sim.error = "failed", {"title": "cancelled"}
             elif self._held(session, claim) is not None:

@@ -377,7 +377,8 @@ def run_diagnosis(sha256: str, meta: dict[str, Any], context: dict[str, Any] | N
         request = prepared.bank
         banks = []
         for spec in request.specs:
-            power = request.record_power_kw if request.power_given else spec.power_kw
+            given = request.record_power_kw if request.power_given else None
+            power = spec.power_kw if given is None else given
             parts = find_banks(spec, request.record_speed_rpm, power)
             if not parts:
                 return {"status": "needs_templates", "bank_key": spec.key, "template": spec.to_params()}

@@ -94,10 +94,11 @@ def new_template_job(
 
 def quota_used(session: Session, owner: str) -> int:
     """Simulation and template jobs the key ``owner`` has queued or running (its job quota's count)."""
-    return session.scalar(
+    count = session.scalar(
         select(func.count())
         .select_from(JobRow)
         .where(
             JobRow.owner == owner, JobRow.kind.in_((JobKind.SIMULATION, JobKind.TEMPLATE)), JobRow.status.in_(ACTIVE)
         )
     )
+    return count or 0

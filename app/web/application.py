@@ -27,6 +27,7 @@ from app.persistence.blobs import RecordStore, blob_store, sweep_temporary, temp
 from app.persistence.db import DiagnosisRow, JobRow, make_engine, migrate
 from app.persistence.sessions import WriteSessions, make_sessionmaker
 from app.web import console, openapi
+from app.web.answers import PostAnswers
 from app.web.middleware import AccessMiddleware, MethodsMiddleware, observe
 from app.web.origin import OriginMiddleware
 from app.web.routes import access, assets, diagnoses, gearboxes, jobs, operations, simulations, templates
@@ -162,8 +163,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.blobs = blob_store(settings)
     app.state.records = RecordStore(app.state.blobs, "records/")
     app.state.template_cache = template_cache(app.state.blobs)
-    app.state.refusals = {}  # dedup key -> (when, error): refusals told to concurrent repeats of a post
-    app.state.creating = {}  # diagnosis id -> Event: set when its first post has decided its answer
+    app.state.answers = PostAnswers()  # the repeat and refusal protocol's memories (app/web/answers.py)
     problems.install(app, known_failures=[diskspace.full_disk_problem])
     # innermost: after the key, a storing request is refused while the disk is below its floor (app/core/diskspace.py)
     app.add_middleware(DiskFloorMiddleware, settings=settings, blobs=app.state.blobs)

@@ -30,7 +30,7 @@ from typing import Any
 
 from app.core.problems import Problem, field_problem
 from app.persistence.db import DiagnosisRow
-from app.web.ingest import CheckedRecord, check_metadata, check_record, gearbox_of, validate_metadata
+from app.web.ingest import CheckedRecord, check_record, gearbox_of, validate_metadata
 from app.web.schemas import CorrectedMetadata, DiagnosisMetadata
 
 #: the metadata fields a correction may change: the upload's, but the record's identity
@@ -39,7 +39,7 @@ CORRECTABLE: tuple[str, ...] = tuple(CorrectedMetadata.model_fields)
 COMPARED: tuple[str, ...] = (*CORRECTABLE, "gearbox_resolved")
 
 
-def merged_metadata(row: DiagnosisRow, changes: dict[str, Any]) -> DiagnosisMetadata:
+def merged_metadata(row: DiagnosisRow, changes: dict[str, Any], clock_skew_s: float | None = None) -> DiagnosisMetadata:
     """The diagnosis's metadata with ``changes`` applied: a field given replaces the old value (a gearbox whole),
     None restores the upload's default, a field left out keeps its value. Validated by the upload's schema (a 422
     naming ``metadata.<field>``). ``changes`` holds fields of :data:`CORRECTABLE` only (the request's schema, a
@@ -55,7 +55,7 @@ def merged_metadata(row: DiagnosisRow, changes: dict[str, Any]) -> DiagnosisMeta
         else:
             value[name] = given
     value["asset_id"], value["measured_at"] = row.asset_id, row.measured_at
-    return validate_metadata(value)
+    return validate_metadata(value, clock_skew_s)
 
 
 def changed_fields(old: dict[str, Any] | None, new: dict[str, Any]) -> list[str]:
@@ -79,8 +79,7 @@ def check_correction(
 ) -> tuple[CheckedRecord, list[str]]:
     """The corrected metadata of diagnosis ``row`` checked against its stored bytes ``data`` as an upload of them
     would be; (what the new diagnosis stores, the fields it changes). Blocking: run it off the event loop."""
-    meta = merged_metadata(row, changes)
-    check_metadata(meta, settings.clock_skew_s)
+    meta = merged_metadata(row, changes, settings.clock_skew_s)
     gearbox = gearbox_of(meta)
     checked = check_record(data, meta, (row.request_metadata or {}).get("filename"), settings, gearbox, None)
     return checked, changed_fields(row.request_metadata, checked.stored_meta)

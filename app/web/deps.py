@@ -1,4 +1,5 @@
-"""The routes' dependencies as ``Annotated`` aliases: settings, the job runner, the caller's key by scope."""
+"""The routes' dependencies as ``Annotated`` aliases: settings, the database, the record store, the job runner,
+the answers of a post, and the caller's key by scope."""
 
 from __future__ import annotations
 
@@ -9,18 +10,41 @@ from fastapi import Depends, Request
 from app.access.auth import Principal, require
 from app.core.settings import Settings
 from app.jobs import JobRunner
+from app.persistence.blobs import BlobStore, RecordStore
+from app.web.answers import PostAnswers
+from app.web.database import Database
 
 
 def _settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
+def _database(request: Request) -> Database:
+    return Database(request.app.state.sessionmaker, request.app.state.writer)
+
+
+def _records(request: Request) -> RecordStore:
+    return request.app.state.records
+
+
+def _blobs(request: Request) -> BlobStore:
+    return request.app.state.blobs
+
+
 def _runner(request: Request) -> JobRunner:
     return request.app.state.runner
 
 
+def _answers(request: Request) -> PostAnswers:
+    return request.app.state.answers
+
+
 SettingsDep = Annotated[Settings, Depends(_settings)]
+DatabaseDep = Annotated[Database, Depends(_database)]
+RecordsDep = Annotated[RecordStore, Depends(_records)]
+BlobsDep = Annotated[BlobStore, Depends(_blobs)]
 RunnerDep = Annotated[JobRunner, Depends(_runner)]
+AnswersDep = Annotated[PostAnswers, Depends(_answers)]
 #: the caller, whatever its scopes (a valid key; the job routes check ownership themselves)
 AnyKey = Annotated[Principal, Depends(require(None))]
 ReadKey = Annotated[Principal, Depends(require("read"))]

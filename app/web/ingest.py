@@ -18,7 +18,6 @@ import numpy as np
 from pydantic import ValidationError
 
 from app.core.problems import Problem, field_problem
-from app.core.times import in_utc
 from app.web.checks import check_budget, resolve_gearbox_field
 from app.web.schemas import DiagnosisMetadata
 from model.errors import InputError
@@ -28,38 +27,17 @@ MAX_ACCELERATION_M_S2 = 1.0e6
 PREFIX = ("body",)
 
 
-def validate_metadata(value: dict[str, Any]) -> DiagnosisMetadata:
-    """The metadata object as the upload's schema reads it; a 422 naming each field (``metadata.<field>``)."""
+def validate_metadata(value: dict[str, Any], clock_skew_s: float | None = None) -> DiagnosisMetadata:
+    """The metadata object as the upload's schema reads it, with its rules between fields (watch below alarm) and,
+    given ``clock_skew_s`` [s], against the clock (not in the future); a 422 naming each field
+    (``metadata.<field>``)."""
+    context = None if clock_skew_s is None else {"clock_skew_s": clock_skew_s}
     try:
-        return DiagnosisMetadata.model_validate(value)
+        return DiagnosisMetadata.model_validate(value, context=context)
     except ValidationError as exc:
         errors = [{"loc": ["body", "metadata", *[str(p) for p in e["loc"]]], "msg": e["msg"]} for e in exc.errors()]
         detail = "; ".join(f"metadata.{'.'.join(str(p) for p in e['loc'][2:])}: {e['msg']}" for e in errors[:5])
         raise Problem(422, detail, errors=errors) from None
-
-
-def check_metadata(meta: DiagnosisMetadata, clock_skew_s: float) -> None:
-    """The rules between fields and against the clock: a time within the years 1900-8999 and not in the future,
-    watch below alarm."""
-    if in_utc(meta.measured_at) is None:
-        raise field_problem(
-            "metadata.measured_at",
-            f"{meta.measured_at.isoformat()} is outside the years 1900-8999 (in UTC)",
-            prefix=PREFIX,
-        )
-    if not meta.watch_percent < meta.alarm_percent:
-        raise field_problem(
-            "metadata.alarm_percent",
-            f"must exceed watch_percent ({meta.watch_percent:g} %), got {meta.alarm_percent:g} %",
-            prefix=PREFIX,
-        )
-    now = dt.datetime.now(dt.UTC)
-    if meta.measured_at > now + dt.timedelta(seconds=clock_skew_s):
-        raise field_problem(
-            "metadata.measured_at",
-            f"{meta.measured_at.isoformat()} is in the future (now {now.isoformat(timespec='seconds')})",
-            prefix=PREFIX,
-        )
 
 
 def gearbox_of(meta: DiagnosisMetadata) -> Any:
@@ -155,6 +133,9 @@ class CheckedRecord:
     #: format and channel, the file name and the resolved gearbox
     stored_meta: dict[str, Any]
     record_info: dict[str, Any]
+    #: the record's identity with its content: the turbine and when it was measured (UTC)
+    asset_id: str
+    measured_at: dt.datetime
 
 
 def check_record(
@@ -194,4 +175,6 @@ def check_record(
         "channel": parsed.channel,
     }
     # as it reads back from the database (JSON): compared with stored metadata as is
-    return CheckedRecord(parsed, gearbox, json.loads(json.dumps(stored_meta)), record_info)
+    return CheckedRecord(
+        parsed, gearbox, json.loads(json.dumps(stored_meta)), record_info, meta.asset_id, meta.measured_at
+    )

@@ -23,7 +23,7 @@ import numbers
 import threading
 from collections.abc import Iterable, Mapping, Sequence
 from datetime import UTC, datetime
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from matplotlib import dates as mdates
@@ -127,7 +127,7 @@ def _png_bytes(fig: Figure, layout: bool = True) -> bytes:
     return buf.getvalue()
 
 
-def _as_utc(value: datetime | str) -> datetime:
+def _as_utc(value: Any) -> datetime:
     """A timezone-aware datetime from a datetime or an ISO 8601 string; naive times are taken as UTC."""
     if isinstance(value, str):
         try:
@@ -231,7 +231,7 @@ def layout_labels(
 
 def _label_markers(fig: Figure, ax: Any, markers: list[tuple[float, str, str]]) -> int:
     """Horizontal labels in rows above the axes, laid out by :func:`layout_labels`; the rows used."""
-    renderer = fig.canvas.get_renderer()
+    renderer = cast(FigureCanvasAgg, fig.canvas).get_renderer()
     bbox = ax.get_window_extent(renderer)
     x0, x1 = ax.get_xlim()
     texts, centres, widths = [], [], []
@@ -518,9 +518,9 @@ def render_trend_png(
     if rows:
         x = mdates.date2num([r[0] for r in rows])
         deg = np.array([r[1] for r in rows])
-        lo = np.array([r[2] for r in rows])
-        hi = np.array([r[3] for r in rows])
-        yerr = np.vstack([np.clip(deg - lo, 0.0, None), np.clip(hi - deg, 0.0, None)])
+        lows = np.array([r[2] for r in rows])
+        highs = np.array([r[3] for r in rows])
+        yerr = np.vstack([np.clip(deg - lows, 0.0, None), np.clip(highs - deg, 0.0, None)])
         ax.errorbar(x, deg, yerr=yerr, fmt="none", ecolor="0.55", elinewidth=1.0, capsize=3, zorder=2)
         ax.plot(x, deg, color="0.35", linewidth=1.0, zorder=3)
         states = [r[4] for r in rows]

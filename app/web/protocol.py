@@ -111,9 +111,10 @@ def guarded_protocol(header_timeout_s: float, max_connections: int) -> type:
 
         def _evict_one(self) -> bool:
             now = time.monotonic()
+            peers: set[Any] = self.connections  # uvicorn types them as any protocol; here each is this class
             candidates = [
                 c
-                for c in self.connections
+                for c in peers
                 if c is not self
                 and getattr(c, "_waiting_since", None)
                 and now - c._waiting_since > EVICTABLE_AFTER_S

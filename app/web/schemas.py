@@ -10,7 +10,8 @@ from __future__ import annotations
 import datetime as dt
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, RootModel, create_model
+from pydantic import BaseModel, ConfigDict, Field, RootModel, ValidationInfo, create_model, field_validator
+from pydantic_core import PydanticCustomError
 
 from app.core.times import ServiceTime
 
@@ -122,6 +123,33 @@ class DiagnosisMetadata(Strict):
     watch_percent: float = Field(20.0, ge=0, lt=100, description="degree from which the state is watch [%]")
     alarm_percent: float = Field(50.0, ge=0, lt=100, description="degree from which the state is alarm [%]")
 
+    @field_validator("measured_at")
+    @classmethod
+    def _not_in_the_future(cls, value: dt.datetime, info: ValidationInfo) -> dt.datetime:
+        """No later than now plus the clock skew the service allows (``context={"clock_skew_s": s}``; a model
+        validated without that context, e.g. a stored one read back, is not held to the clock)."""
+        skew = (info.context or {}).get("clock_skew_s")
+        now = dt.datetime.now(dt.UTC)
+        if skew is not None and value > now + dt.timedelta(seconds=skew):
+            raise PydanticCustomError(
+                "value_error",
+                "{at} is in the future (now {now})",
+                {"at": value.isoformat(), "now": now.isoformat(timespec="seconds")},
+            )
+        return value
+
+    @field_validator("alarm_percent")
+    @classmethod
+    def _alarm_above_watch(cls, value: float, info: ValidationInfo) -> float:
+        watch = info.data.get("watch_percent")
+        if watch is not None and not watch < value:
+            raise PydanticCustomError(
+                "value_error",
+                "must exceed watch_percent ({watch} %), got {alarm} %",
+                {"watch": f"{watch:g}", "alarm": f"{value:g}"},
+            )
+        return value
+
 
 #: the metadata fields that identify a record (with its content): a correction keeps them
 IDENTITY_FIELDS = ("asset_id", "measured_at")
@@ -134,7 +162,7 @@ def _correctable(model: type[BaseModel]) -> type[BaseModel]:
     for name, info in model.model_fields.items():
         if name in IDENTITY_FIELDS:
             continue
-        inner = Annotated[(info.annotation, *info.metadata)] if info.metadata else info.annotation
+        inner: Any = Annotated[(info.annotation, *info.metadata)] if info.metadata else info.annotation
         fields[name] = (inner | None, Field(None, description=info.description, examples=info.examples))
     corrected = create_model("CorrectedMetadata", __base__=Strict, **fields)
     corrected.__doc__ = (
@@ -594,7 +622,7 @@ class SimulationRequest(Strict):
     fs_hz: float = Field(5120.0, gt=0, le=100_000, description="sampling rate [Hz]")
     duration_s: float = Field(30.0, gt=0, description="record length [s] (at most PLANETSCOPE_MAX_SIMULATION_S)")
     outputs: list[SimulationOutput] = Field(
-        default_factory=lambda: ["spectrum"],
+        default_factory=lambda: list[SimulationOutput](["spectrum"]),
         max_length=4,
         description="what the answer carries; the signal is always stored",
     )

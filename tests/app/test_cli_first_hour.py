@@ -80,6 +80,21 @@ def test_a_database_that_cannot_be_reached_is_one_line_and_status_1(monkeypatch,
     assert err.count("\n") == 1
 
 
+def test_a_failure_while_working_is_one_line_and_status_1_and_debug_shows_the_traceback(tmp_path, monkeypatch, capsys):
+    """A data directory that is a file: the database cannot be made there. One line, exit 1, no traceback; with
+    --debug the exception itself (for a bug report)."""
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("a file")
+    monkeypatch.setenv("PLANETSCOPE_DATA_DIR", str(blocker))
+    monkeypatch.delenv("PLANETSCOPE_DATABASE_URL", raising=False)
+    assert main(["reanalyze"]) == EXIT_FAILED
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and "Traceback" not in err and err.count("\n") == 1
+    assert "not-a-folder" in err and "--debug" in err
+    with pytest.raises(OSError):
+        main(["--debug", "reanalyze"])
+
+
 def test_progress_bars_are_not_drawn_into_a_pipe(tmp_path):
     """A bar in a log or a docker build's output is a screenful of carriage returns: off a terminal, none. A
     120 s simulation (about 2.5 s) lasts past the bar's one-second delay, so a bar would be drawn without the rule."""

@@ -30,7 +30,10 @@ def run_migrations_online() -> None:
         with context.begin_transaction():
             context.run_migrations()
         return
-    engine = make_engine(config.get_main_option("sqlalchemy.url"))
+    url = config.get_main_option("sqlalchemy.url")
+    if not url:
+        raise RuntimeError("the migrations run with sqlalchemy.url set (app.persistence.db.alembic_config)")
+    engine = make_engine(url)
     try:
         with engine.connect() as connection:
             # SQLite cannot ALTER most things: batch mode rebuilds tables instead

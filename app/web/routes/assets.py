@@ -18,14 +18,13 @@ from app.core.problems import Problem, field_problem
 from app.core.times import ServiceTime
 from app.jobs.baselines import BaselineProblem, baseline_document, make_baseline
 from app.persistence import repository as repo
-from app.web.deps import AnyKey, ReadKey, SettingsDep
+from app.web.deps import AnyKey, DatabaseDep, ReadKey, SettingsDep
 from app.web.documents import asset_summary, recent_point, trend_point
 from app.web.routes.common import (
     PNG_RESPONSE,
     PROBLEM_RESPONSES,
     decode_cursor,
     encode_cursor,
-    in_db,
     in_utc,
     list_limit,
     wants_png,
@@ -57,6 +56,7 @@ router = APIRouter(prefix="/v1", tags=["assets"])
 )
 async def get_trend(
     request: Request,
+    db: DatabaseDep,
     asset_id: str,
     principal: ReadKey,
     since: Annotated[ServiceTime | None, Query()] = None,
@@ -65,8 +65,8 @@ async def get_trend(
 ) -> Any:
     principal.check_asset(asset_id)
     png = wants_png(request)
-    rows = await in_db(request, repo.trend_rows, asset_id, since, until, limit)
-    base = await in_db(request, repo.get_baseline, asset_id)
+    rows = await db.read(repo.trend_rows, asset_id, since, until, limit)
+    base = await db.read(repo.get_baseline, asset_id)
     points = [trend_point(row) for row in rows]
     if not points and not png:
         raise Problem(404, f"no diagnoses of asset {asset_id!r}")
@@ -99,7 +99,7 @@ def _fleet_after(cursor: str, sort: str) -> list[Any]:
     for the same sort."""
     raw = decode_cursor(cursor)
     names = list(dict.fromkeys([sort.lstrip("-"), "state", "degree", "asset_id"]))
-    values = raw.get("k")
+    values: Any = raw.get("k")
     if raw.get("s") != sort:
         given = raw.get("s")
         raise field_problem("cursor", f"given for the sort {given!r}, not {sort!r}; start again", prefix=("query",))
@@ -107,13 +107,11 @@ def _fleet_after(cursor: str, sort: str) -> list[Any]:
     if not isinstance(values, list) or len(values) != len(names):
         raise not_ours
     out: list[Any] = []
-    for name, value in zip(names, values, strict=True):
-        number = isinstance(value, (int, float)) and not isinstance(value, bool)
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, _CURSOR_TYPES[name])
-            or (number and not (math.isfinite(value) and abs(value) <= 2**53))
-        ):
+    for name, given in zip(names, values, strict=True):
+        if isinstance(given, bool) or not isinstance(given, _CURSOR_TYPES[name]):
+            raise not_ours
+        value: Any = given  # one of the sort's JSON types
+        if isinstance(value, (int, float)) and not (math.isfinite(value) and abs(value) <= 2**53):
             raise not_ours
         if (name == "asset_id" and not re.fullmatch(ASSET_PATTERN, value)) or (
             name == "cause" and value not in ("", *get_args(CauseName))
@@ -136,7 +134,7 @@ def _fleet_after(cursor: str, sort: str) -> list[Any]:
     responses=PROBLEM_RESPONSES,
 )
 async def list_assets(
-    request: Request,
+    db: DatabaseDep,
     settings: SettingsDep,
     principal: ReadKey,
     state: Annotated[
@@ -179,7 +177,7 @@ async def list_assets(
         min_degree_percent=min_degree_percent,
         asset_prefix=asset_prefix,
     )
-    rows, next_cursor, counts = await in_db(request, repo.fleet_with_counts, where, sort, limit, after)
+    rows, next_cursor, counts = await db.read(repo.fleet_with_counts, where, sort, limit, after)
     total = sum(n for name, n in counts.items() if where.states is None or name in where.states)
     return AssetList.model_validate(
         {
@@ -198,7 +196,7 @@ async def list_assets(
     responses=PROBLEM_RESPONSES,
 )
 async def get_recent_trends(
-    request: Request,
+    db: DatabaseDep,
     principal: ReadKey,
     asset_id: Annotated[
         list[Annotated[str, StringConstraints(pattern=ASSET_PATTERN)]],
@@ -209,7 +207,7 @@ async def get_recent_trends(
     assets = list(dict.fromkeys(asset_id))
     for asset in assets:
         principal.check_asset(asset)
-    trends = await in_db(request, repo.recent_trends, assets, limit)
+    trends = await db.read(repo.recent_trends, assets, limit)
     return RecentTrends.model_validate(
         {"items": [{"asset_id": asset, "points": [recent_point(row) for row in trends[asset]]} for asset in assets]}
     )
@@ -238,7 +236,7 @@ def _baseline_problem(exc: BaselineProblem) -> Problem:
     summary="set the asset's own healthy baseline from its done diagnoses (admin, or ingest on the asset)",
     responses=PROBLEM_RESPONSES,
 )
-async def put_baseline(request: Request, asset_id: str, body: BaselineRequest, principal: AnyKey) -> Any:
+async def put_baseline(db: DatabaseDep, asset_id: str, body: BaselineRequest, principal: AnyKey) -> Any:
     _may_set_baseline(principal, asset_id)
     by_ids = body.diagnosis_ids is not None
     if by_ids == (body.since is not None or body.until is not None):
@@ -255,12 +253,12 @@ async def put_baseline(request: Request, asset_id: str, body: BaselineRequest, p
             "until": body.until.isoformat() if body.until else None,
         }
     )
-    rows = await in_db(request, repo.baseline_candidates, asset_id, body.diagnosis_ids, body.since, body.until)
+    rows = await db.read(repo.baseline_candidates, asset_id, body.diagnosis_ids, body.since, body.until)
     try:
         row = await asyncio.to_thread(make_baseline, rows, asset_id, selection, principal.name, body.diagnosis_ids)
     except BaselineProblem as exc:
         raise _baseline_problem(exc) from None
-    row = await in_db(request, repo.put_baseline, row, write=True)
+    row = await db.write(repo.put_baseline, row)
     return Baseline.model_validate(baseline_document(row, rows))
 
 
@@ -269,12 +267,12 @@ async def put_baseline(request: Request, asset_id: str, body: BaselineRequest, p
     summary="the asset's baseline and the records it rests on",
     responses=PROBLEM_RESPONSES,
 )
-async def get_baseline(request: Request, asset_id: str, principal: ReadKey) -> Baseline:
+async def get_baseline(db: DatabaseDep, asset_id: str, principal: ReadKey) -> Baseline:
     principal.check_asset(asset_id)
-    row = await in_db(request, repo.get_baseline, asset_id)
+    row = await db.read(repo.get_baseline, asset_id)
     if row is None:
         raise Problem(404, f"asset {asset_id!r} has no baseline")
-    records = await in_db(request, repo.baseline_candidates, asset_id, list(row.diagnosis_ids), None, None)
+    records = await db.read(repo.baseline_candidates, asset_id, list(row.diagnosis_ids), None, None)
     return Baseline.model_validate(baseline_document(row, records))
 
 
@@ -285,8 +283,8 @@ async def get_baseline(request: Request, asset_id: str, principal: ReadKey) -> B
     summary="remove the asset's baseline (admin, or ingest on the asset)",
     responses=PROBLEM_RESPONSES,
 )
-async def delete_baseline(request: Request, asset_id: str, principal: AnyKey) -> Response:
+async def delete_baseline(db: DatabaseDep, asset_id: str, principal: AnyKey) -> Response:
     _may_set_baseline(principal, asset_id)
-    if not await in_db(request, repo.delete_baseline, asset_id, write=True):
+    if not await db.write(repo.delete_baseline, asset_id):
         raise Problem(404, f"asset {asset_id!r} has no baseline")
     return Response(status_code=204)

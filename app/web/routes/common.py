@@ -1,9 +1,8 @@
-"""What the routers share: database access off the event loop, content negotiation, cursors, list limits, the
+"""What the routers share: content negotiation, cursors, list limits, the
 job quota, and the documented error answers (a request's gearbox and cost checks: :mod:`app.web.checks`)."""
 
 from __future__ import annotations
 
-import asyncio
 import base64
 import json
 from collections.abc import Callable
@@ -33,20 +32,13 @@ PROBLEM_RESPONSES: dict[int | str, dict[str, Any]] = {
         (503, "a part of the service is not usable now (e.g. the keys file)"),
     )
 }
-ACCEPTED = {202: {"model": Accepted, "description": "accepted; the work goes on in a job"}}
-PNG_RESPONSE = {200: {"content": {"image/png": {}}, "description": "JSON, or a PNG plot with Accept: image/png"}}
+ACCEPTED: dict[int | str, dict[str, Any]] = {
+    202: {"model": Accepted, "description": "accepted; the work goes on in a job"}
+}
+PNG_RESPONSE: dict[int | str, dict[str, Any]] = {
+    200: {"content": {"image/png": {}}, "description": "JSON, or a PNG plot with Accept: image/png"}
+}
 ASSET_QUERY = Query(pattern=ASSET_PATTERN)
-
-
-async def in_db(request: Request, fn: Callable[..., Any], *args: Any, write: bool = False) -> Any:
-    """Run ``fn(session, *args)`` in a thread with a new session (``write``: a writer's, see WriteSessions)."""
-    sessionmaker = request.app.state.writer if write else request.app.state.sessionmaker
-
-    def call() -> Any:
-        with sessionmaker() as session:
-            return fn(session, *args)
-
-    return await asyncio.to_thread(call)
 
 
 def _quality(accept: str, media: str) -> float:

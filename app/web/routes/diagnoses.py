@@ -6,14 +6,13 @@ import asyncio
 import datetime as dt
 import json
 import re
-import time
 import unicodedata
 from concurrent.futures.process import BrokenProcessPool
-from typing import Annotated, Any
+from typing import Annotated, Any, cast
 from urllib.parse import quote
 
-from fastapi import APIRouter, File, Form, Header, Query, Request, UploadFile
-from fastapi.responses import FileResponse, JSONResponse, Response, StreamingResponse
+from fastapi import APIRouter, Depends, File, Form, Header, Query, Request, UploadFile
+from fastapi.responses import FileResponse, Response, StreamingResponse
 
 from app.access.auth import Principal
 from app.core.problems import Problem, field_problem, input_problem
@@ -22,7 +21,9 @@ from app.jobs import tasks
 from app.persistence import repository as repo
 from app.persistence.db import DiagnosisRow
 from app.web import corrections, ingest
-from app.web.deps import IngestKey, ReadKey, RunnerDep, SettingsDep
+from app.web.answers import diagnosis_answer
+from app.web.database import Database
+from app.web.deps import AnswersDep, DatabaseDep, IngestKey, ReadKey, RecordsDep, RunnerDep, SettingsDep
 from app.web.documents import diagnosis_document, spectrum_lines
 from app.web.routes.common import (
     ASSET_QUERY,
@@ -30,12 +31,11 @@ from app.web.routes.common import (
     PROBLEM_RESPONSES,
     decode_cursor,
     encode_cursor,
-    in_db,
     in_utc,
     list_limit,
     wants_png,
 )
-from app.web.schemas import Accepted, Diagnosis, DiagnosisCorrection, DiagnosisList, DiagnosisMetadata, Spectrum
+from app.web.schemas import Accepted, Diagnosis, DiagnosisCorrection, DiagnosisList, DiagnosisMetadata, Spectrum, Strict
 from model.errors import InputError
 
 router = APIRouter(prefix="/v1", tags=["diagnoses"])
@@ -45,7 +45,9 @@ MAX_ACCELERATION_M_S2 = ingest.MAX_ACCELERATION_M_S2
 SPECTRUM_MAX_POINTS = 20000
 
 
-def _parse_metadata(raw: str, format_field: str | None, channel_field: str | None) -> DiagnosisMetadata:
+def _parse_metadata(
+    raw: str, format_field: str | None, channel_field: str | None, clock_skew_s: float
+) -> DiagnosisMetadata:
     try:
         value = json.loads(raw)
     except RecursionError:
@@ -58,61 +60,54 @@ def _parse_metadata(raw: str, format_field: str | None, channel_field: str | Non
         value.setdefault("format", format_field)
     if channel_field:
         value.setdefault("channel", channel_field)
-    return ingest.validate_metadata(value)
+    return ingest.validate_metadata(value, clock_skew_s)
 
 
-async def load_visible(request: Request, principal: Principal, diagnosis_id: str) -> DiagnosisRow:
+async def upload_metadata(
+    settings: SettingsDep,
+    principal: IngestKey,
+    metadata: Annotated[
+        str,
+        Form(
+            description="JSON object: asset_id, measured_at, fs_hz, units, speed_rpm, "
+            "power_kw, gearbox, sensor_angle_deg (see DiagnosisMetadata)",
+            examples=['{"asset_id": "WTG-01", "measured_at": "2026-12-01T10:00:00Z", "fs_hz": 5120}'],
+        ),
+    ],
+    format: Annotated[
+        str | None, Form(description="the record's format (csv, npy, wav, f32le, json, uff, tdms)")
+    ] = None,
+    channel: Annotated[str | None, Form(description="csv column or TDMS group/channel")] = None,
+) -> DiagnosisMetadata:
+    """The upload's ``metadata`` form field as the schema reads it (the form's ``format`` and ``channel`` as
+    defaults), for a key granted its asset; a 422 naming the field, a 403 for another asset."""
+    meta = _parse_metadata(metadata, format, channel, settings.clock_skew_s)
+    principal.check_asset(meta.asset_id)
+    return meta
+
+
+def idempotency_key_header(
+    idempotency_key: Annotated[
+        str | None,
+        Header(
+            alias="Idempotency-Key",
+            max_length=IDEMPOTENCY_KEY_MAX,
+            description="repeat a post safely: the same key returns the first answer",
+        ),
+    ] = None,
+) -> str | None:
+    if idempotency_key is not None and (not idempotency_key.strip() or not idempotency_key.isprintable()):
+        raise field_problem("Idempotency-Key", "must be 1-255 printable characters", prefix=("header",))
+    return idempotency_key
+
+
+async def load_visible(db: Database, principal: Principal, diagnosis_id: str) -> DiagnosisRow:
     """The diagnosis, for a key granted its asset; 404 / 403 otherwise."""
-    row = await in_db(request, repo.get_diagnosis, diagnosis_id)
+    row = await db.read(repo.get_diagnosis, diagnosis_id)
     if row is None:
         raise Problem(404, f"no diagnosis {diagnosis_id!r}")
     principal.check_asset(row.asset_id)
     return row
-
-
-def _repeat_or_conflict(session: Any, owner: str, idempotency_key: str | None, dedup: str) -> DiagnosisRow | None:
-    try:
-        return repo.find_repeat(session, owner, idempotency_key, dedup)
-    except repo.IdempotencyConflict:
-        raise Problem(
-            409,
-            "this Idempotency-Key was used for another record (asset, measured_at or content differ); "
-            "use a new key for a new record",
-            slug="conflict",
-        ) from None
-
-
-def _same_request(row: DiagnosisRow, owner: str, idempotency_key: str | None, stored_meta: dict[str, Any]) -> None:
-    """A post under an Idempotency-Key that an earlier post used is a retry of it: the same record (checked by
-    the dedup key) and the same metadata. Other metadata under the same key is the IETF Idempotency-Key
-    draft's 422 (the key reused with another payload), never the first post's answer to other metadata."""
-    if idempotency_key is None or row.idempotency_key != idempotency_key or row.idempotency_owner != owner:
-        return
-    first = row.request_metadata or {}
-    fresh = json.loads(json.dumps(stored_meta))
-    differ = sorted(k for k, v in fresh.items() if k != "filename" and first.get(k) != v)
-    if differ:
-        named = ", ".join(f"metadata.{k}" for k in differ[:6])
-        raise Problem(
-            422,
-            f"this Idempotency-Key was used for the same record with other metadata ({named} differ): a retry "
-            "must repeat its request exactly. Use a new Idempotency-Key for a new request",
-            slug="idempotency-key-reused",
-            errors=[{"loc": ["header", "Idempotency-Key"], "msg": f"first used with other {named}"}],
-        )
-
-
-def _accept(session: Any, **kwargs: Any) -> tuple[DiagnosisRow, bool]:
-    try:
-        return repo.accept_diagnosis(session, **kwargs)
-    except repo.IdempotencyConflict:
-        raise Problem(
-            409, "this Idempotency-Key was used for another record; use a new key for a new record", slug="conflict"
-        ) from None
-
-
-def _diagnosis(row: DiagnosisRow) -> Diagnosis:
-    return Diagnosis.model_validate(diagnosis_document(row))
 
 
 # ------------------------------------------------------------------ POST /v1/diagnoses
@@ -129,253 +124,27 @@ def _diagnosis(row: DiagnosisRow) -> Diagnosis:
     },
 )
 async def post_diagnosis(
-    request: Request,
     response: Response,
     settings: SettingsDep,
+    db: DatabaseDep,
+    records: RecordsDep,
     runner: RunnerDep,
+    answers: AnswersDep,
     principal: IngestKey,
+    meta: Annotated[DiagnosisMetadata, Depends(upload_metadata)],
     record: Annotated[UploadFile, File(description="the record file: csv, npy, wav, f32le, json, uff or tdms")],
-    metadata: Annotated[
-        str,
-        Form(
-            description="JSON object: asset_id, measured_at, fs_hz, units, speed_rpm, "
-            "power_kw, gearbox, sensor_angle_deg (see DiagnosisMetadata)",
-            examples=['{"asset_id": "WTG-01", "measured_at": "2026-12-01T10:00:00Z", "fs_hz": 5120}'],
-        ),
-    ],
-    format: Annotated[
-        str | None, Form(description="the record's format (csv, npy, wav, f32le, json, uff, tdms)")
-    ] = None,
-    channel: Annotated[str | None, Form(description="csv column or TDMS group/channel")] = None,
-    idempotency_key: Annotated[
-        str | None,
-        Header(
-            alias="Idempotency-Key",
-            max_length=IDEMPOTENCY_KEY_MAX,
-            description="repeat a post safely: the same key returns the first answer",
-        ),
-    ] = None,
+    idempotency_key: Annotated[str | None, Depends(idempotency_key_header)],
 ) -> Any:
-    meta = _parse_metadata(metadata, format, channel)
-    principal.check_asset(meta.asset_id)
-    ingest.check_metadata(meta, settings.clock_skew_s)
-    if idempotency_key is not None and (not idempotency_key.strip() or not idempotency_key.isprintable()):
-        raise field_problem("Idempotency-Key", "must be 1-255 printable characters", prefix=("header",))
-    gearbox = ingest.gearbox_of(meta)
+    """Store a ring-gear record and diagnose it. The metadata and the record are checked before anything is
+    stored; a repeat of an earlier post (the same record, or the same Idempotency-Key) gets the first post's
+    answer."""
     data = await record.read()
     if not data:
         raise field_problem("record", "the file is empty", prefix=("body",), slug="invalid-record")
     checked = await asyncio.to_thread(
-        ingest.check_record, data, meta, record.filename, settings, gearbox, settings.max_upload_bytes
+        ingest.check_record, data, meta, record.filename, settings, ingest.gearbox_of(meta), settings.max_upload_bytes
     )
-    sha = checked.parsed.sha256  # read_record hashed the raw bytes
-    dedup = repo.dedup_key(meta.asset_id, meta.measured_at, sha)
-    stored_meta = checked.stored_meta
-    # a repeat, or a 409/422, is answered before anything is written
-    row = await in_db(request, _repeat_or_conflict, principal.id, idempotency_key, dedup)
-    if row is not None:
-        _same_request(row, principal.id, idempotency_key, stored_meta)
-        fields = _correcting_a_refusal(row, principal.id, idempotency_key, stored_meta)
-        if fields:
-            return await _correct_refusal(request, response, runner, settings, principal, row, checked, fields, data)
-    created = False
-    if row is None:
-        await asyncio.to_thread(request.app.state.records.put, data)
-        record_info = checked.record_info
-        exempt = principal.anonymous or principal.has_scope("admin")
-        row, created = await in_db(
-            request,
-            lambda s: _accept(
-                s,
-                owner=principal.id,
-                idempotency_key=idempotency_key,
-                dedup=dedup,
-                sha=sha,
-                size=len(data),
-                meta=stored_meta,
-                record_info=record_info,
-                asset_id=meta.asset_id,
-                measured_at=meta.measured_at,
-                quota_exempt=exempt,
-            ),
-            write=True,
-        )
-        if created:  # a refusal of the same content may have released the file since it was written
-            await in_db(request, repo.ensure_record, sha, data, request.app.state.records)
-        else:  # a concurrent post under the same key got there first
-            _same_request(row, principal.id, idempotency_key, stored_meta)
-    if not created and repo.rerunnable(row):
-        # a repost of a diagnosis that failed on the service's side (cancelled, interrupted, its build failed):
-        # run it again, under its own id, and answer as a first post
-        rerun = await in_db(request, repo.rerun_diagnosis, row.id, write=True)
-        if rerun is not None:
-            row, created = rerun, True
-    response.headers["Location"] = f"/v1/diagnoses/{row.id}"
-    if not created:
-        return await _answer_repeat(request, response, runner, settings, row, dedup)
-    return await _run_and_answer(request, runner, settings, row, dedup)
-
-
-def _correcting_a_refusal(
-    row: DiagnosisRow, owner: str, idempotency_key: str | None, stored_meta: dict[str, Any]
-) -> list[str]:
-    """The fields a repost changes of a diagnosis the analysis refused after its 202 (found by its record, not by
-    this post's Idempotency-Key): such a record's bytes are not kept, so a correction of it can only come with
-    them, as a repost; [] when the post is a plain repeat."""
-    by_key = idempotency_key is not None and row.idempotency_key == idempotency_key and row.idempotency_owner == owner
-    if by_key or not repo.refused(row.status, row.error):
-        return []
-    return corrections.changed_fields(row.request_metadata, stored_meta)
-
-
-async def _correct_refusal(
-    request: Request,
-    response: Response,
-    runner: Any,
-    settings: Any,
-    principal: Principal,
-    row: DiagnosisRow,
-    checked: Any,
-    fields: list[str],
-    data: bytes,
-) -> Any:
-    """A repost with other metadata of a record the analysis refused after its 202: a correction of the refused
-    diagnosis (it supersedes it), with the bytes this post brings stored again."""
-    records = request.app.state.records
-    await asyncio.to_thread(records.put, data)
-    exempt = principal.anonymous or principal.has_scope("admin")
-
-    def accept(session: Any) -> tuple[DiagnosisRow | None, bool]:
-        try:
-            return repo.accept_correction(
-                session,
-                diagnosis_id=row.id,
-                owner=principal.id,
-                meta=checked.stored_meta,
-                record_info=checked.record_info,
-                corrected_fields=fields,
-                records=records,
-                quota_exempt=exempt,
-            )
-        except repo.RecordGone:  # the sweep took the bytes between the write and the commit: refused as gone
-            raise corrections.gone_problem(row) from None
-
-    new, created = await in_db(request, accept, write=True)
-    if new is None:
-        raise Problem(409, "the diagnosis this post repeats was discarded meanwhile; post again", slug="conflict")
-    response.headers["Location"] = f"/v1/diagnoses/{new.id}"
-    dedup = repo.dedup_key(row.asset_id, row.measured_at, row.record_sha256)
-    if not created:  # a concurrent repost corrected it first: the record's current diagnosis
-        return await _answer_repeat(request, response, runner, settings, new, dedup)
-    # a refusal of the same content (the sweep) may have released the file since it was written
-    await in_db(request, repo.ensure_record, new.record_sha256, data, records)
-    return await _run_and_answer(request, runner, settings, new, dedup)
-
-
-async def _run_and_answer(request: Request, runner: Any, settings: Any, row: DiagnosisRow, dedup: str) -> Any:
-    """The answer to a request that created diagnosis ``row`` (a post, or a correction): wait for its job for the
-    synchronous budget; 201 with the diagnosis when it ended, 202 with an ``Accepted`` while it runs, the
-    refusal's 422 (and nothing kept) when the analysis refused it, 409 when it was cancelled."""
-    # concurrent repeats of this request wait until it has decided its answer (they get the same)
-    deciding = request.app.state.creating.setdefault(row.id, asyncio.Event())
-    try:
-        runner.wake()
-        finished = await runner.wait(row.job_id, settings.sync_budget_s)
-        row = await in_db(request, repo.get_diagnosis, row.id)
-        if finished and row.status == "failed" and (row.error or {}).get("field"):
-            # refused by the analysis while the client waited: a 4xx, and nothing kept
-            _remember_refusal(request, dedup, row.error)
-            await in_db(request, repo.discard_diagnosis, row.id, request.app.state.records, write=True)
-            raise _refusal_problem(row.error)
-    finally:
-        request.app.state.creating.pop(row.id, None)
-        deciding.set()
-    if row.status == "failed" and _cancelled(row.error):
-        # cancelled while the client waited: 409, as for simulations; the failed diagnosis stays, and posting
-        # the record again runs it again
-        raise Problem(
-            409,
-            "the diagnosis was cancelled while the request waited; post the record again to run it again",
-            slug="conflict",
-        )
-    if row.status == "pending":
-        accepted = Accepted(job_id=row.job_id, diagnosis_id=row.id, status_url=f"/v1/jobs/{row.job_id}")
-        return JSONResponse(
-            accepted.model_dump(exclude_none=True), 202, headers={"Location": f"/v1/diagnoses/{row.id}"}
-        )
-    return _diagnosis(row)
-
-
-#: how long the refusal of a record is kept for the concurrent repeats of its post [s]
-REFUSAL_MEMORY_S = 600.0
-
-
-def _cancelled(error: dict[str, Any] | None) -> bool:
-    return (error or {}).get("title") in ("cancelled", "templates cancelled")
-
-
-def _refusal_problem(error: dict[str, Any]) -> Problem:
-    field = error["field"]
-    field = field if field.startswith(("record", "metadata")) else f"record.{field}"
-    return field_problem(field, error["detail"], prefix=("body",), slug="invalid-record")
-
-
-def _remember_refusal(request: Request, dedup: str, error: dict[str, Any]) -> None:
-    refusals: dict[str, tuple[float, dict]] = request.app.state.refusals
-    now = time.monotonic()
-    for key in [k for k, (at, _) in refusals.items() if now - at > REFUSAL_MEMORY_S]:
-        refusals.pop(key, None)
-    refusals[dedup] = (now, dict(error))
-
-
-async def _answer_repeat(
-    request: Request, response: Response, runner: Any, settings: Any, row: DiagnosisRow, dedup: str
-) -> Any:
-    """The answer to a repeat of an earlier post: the first post's answer.
-
-    A repeat of a diagnosis still pending waits on the same job, for the same budget, so that concurrent
-    repeats get what the first gets: 200 with the diagnosis, 202 while it is still pending, or the refusal's
-    422 when the analysis refused the record (the first post then discarded it)."""
-    creating: dict[str, asyncio.Event] = request.app.state.creating
-    waited = False
-    for _ in range(4):  # bounded: a first post that hangs cannot hold its repeats
-        if not (row.status == "pending" or row.id in creating):
-            break
-        deciding = creating.get(row.id)
-        if deciding is not None:  # its first post still waits: its answer is this one's
-            try:
-                await asyncio.wait_for(deciding.wait(), settings.sync_budget_s + 10.0)
-            except TimeoutError:
-                pass
-        elif not waited:
-            await runner.wait(row.job_id, settings.sync_budget_s)
-            waited = True
-        fresh = await in_db(request, repo.get_diagnosis, row.id)
-        if fresh is None:
-            remembered = request.app.state.refusals.get(dedup)
-            if remembered is not None:
-                raise _refusal_problem(remembered[1])
-            raise Problem(
-                409,
-                "the diagnosis this post repeats was refused and discarded meanwhile; post the record again to see why",
-                slug="conflict",
-            )
-        row = fresh
-        if row.id not in creating and (row.status != "pending" or waited):
-            break
-    if row.status == "pending":
-        accepted = Accepted(job_id=row.job_id, diagnosis_id=row.id, status_url=f"/v1/jobs/{row.job_id}")
-        return JSONResponse(
-            accepted.model_dump(exclude_none=True), 202, headers={"Location": f"/v1/diagnoses/{row.id}"}
-        )
-    if (row.error or {}).get("field"):
-        # a refusal read just before its first post discarded it: look again
-        if await in_db(request, repo.get_diagnosis, row.id) is None:
-            remembered = request.app.state.refusals.get(dedup)
-            if remembered is not None:
-                raise _refusal_problem(remembered[1])
-    response.status_code = 200
-    return _diagnosis(row)
+    return await answers.post(db, records, runner, settings, principal, response, checked, data, idempotency_key)
 
 
 # ------------------------------------------------------------------ POST /v1/diagnoses/{diagnosis_id}/corrections
@@ -402,19 +171,21 @@ def _stored_bytes(records: Any, sha: str) -> bytes | None:
     },
 )
 async def correct_diagnosis(
-    request: Request,
     response: Response,
     diagnosis_id: str,
     body: DiagnosisCorrection,
     settings: SettingsDep,
+    db: DatabaseDep,
+    records: RecordsDep,
     runner: RunnerDep,
+    answers: AnswersDep,
     principal: IngestKey,
 ) -> Any:
     """A new diagnosis of the diagnosis's stored record with the corrected metadata; the old one stays readable,
     marked superseded by it."""
-    old = await load_visible(request, principal, diagnosis_id)
-    changes = body.metadata.model_dump(exclude_unset=True)
-    data = await asyncio.to_thread(_stored_bytes, request.app.state.records, old.record_sha256)
+    old = await load_visible(db, principal, diagnosis_id)
+    changes = cast(Strict, body.metadata).model_dump(exclude_unset=True)  # a model made at import (schemas)
+    data = await asyncio.to_thread(_stored_bytes, records, old.record_sha256)
     if data is None:
         corrections.merged_metadata(old, changes)  # a bad field is named first, as for an upload
         raise corrections.gone_problem(old)
@@ -435,15 +206,15 @@ async def correct_diagnosis(
                     meta=checked.stored_meta,
                     record_info=checked.record_info,
                     corrected_fields=fields,
-                    records=request.app.state.records,
+                    records=records,
                     quota_exempt=exempt,
                 )
             except repo.RecordGone:
                 raise corrections.gone_problem(old) from None
 
-        row, created = await in_db(request, accept, write=True)
+        row, created = await db.write(accept)
     else:
-        row = await in_db(request, repo.get_diagnosis, old.superseded_by)
+        row = await db.read(repo.get_diagnosis, old.superseded_by)
     if row is None:
         raise Problem(404, f"no diagnosis {diagnosis_id!r}")
     if not created:
@@ -451,21 +222,21 @@ async def correct_diagnosis(
         if not corrections.same_correction(row, checked.stored_meta):
             raise corrections.superseded_conflict(old, row)
         response.headers["Location"] = f"/v1/diagnoses/{row.id}"
-        return await _answer_repeat(request, response, runner, settings, row, row.dedup_key)
+        return await answers.repeat(db, runner, settings, response, row, row.dedup_key)
     response.headers["Location"] = f"/v1/diagnoses/{row.id}"
-    return await _run_and_answer(request, runner, settings, row, row.dedup_key)
+    return await answers.first(db, records, runner, settings, row, row.dedup_key)
 
 
 # ------------------------------------------------------------------ reading
 @router.get("/diagnoses/{diagnosis_id}", summary="one diagnosis", responses=PROBLEM_RESPONSES)
-async def get_diagnosis(request: Request, diagnosis_id: str, principal: ReadKey) -> Diagnosis:
-    return _diagnosis(await load_visible(request, principal, diagnosis_id))
+async def get_diagnosis(diagnosis_id: str, db: DatabaseDep, principal: ReadKey) -> Diagnosis:
+    return diagnosis_answer(await load_visible(db, principal, diagnosis_id))
 
 
 @router.get("/diagnoses", summary="diagnoses, newest first (cursor pagination)", responses=PROBLEM_RESPONSES)
 async def list_diagnoses(
-    request: Request,
     settings: SettingsDep,
+    db: DatabaseDep,
     principal: ReadKey,
     asset_id: Annotated[str | None, ASSET_QUERY] = None,
     since: Annotated[ServiceTime | None, Query(description="measured at or after (ISO 8601 with zone)")] = None,
@@ -487,19 +258,25 @@ async def list_diagnoses(
             after = (at, decoded["i"])
         except (KeyError, TypeError, ValueError):
             raise field_problem("cursor", "not a cursor this service gave", prefix=("query",)) from None
-    rows, next_cursor = await in_db(
-        request, repo.list_diagnoses, principal.assets, asset_id, since, until, state, limit, after
+    rows, next_cursor = await db.read(
+        repo.list_diagnoses, principal.assets, asset_id, since, until, state, limit, after
     )
     return DiagnosisList(
-        items=[_diagnosis(r) for r in rows], next_cursor=encode_cursor(next_cursor) if next_cursor else None
+        items=[diagnosis_answer(r) for r in rows], next_cursor=encode_cursor(next_cursor) if next_cursor else None
     )
 
 
 # ------------------------------------------------------------------ spectra
 async def _spectrum(
-    request: Request, runner: Any, diagnosis_id: str, which: str, fmax_hz: float | None, principal: Principal
+    request: Request,
+    db: Database,
+    runner: Any,
+    diagnosis_id: str,
+    which: str,
+    fmax_hz: float | None,
+    principal: Principal,
 ) -> Response | Spectrum:
-    row = await load_visible(request, principal, diagnosis_id)
+    row = await load_visible(db, principal, diagnosis_id)
     if row.status != "done":
         raise Problem(409, f"the diagnosis is {row.status}; its spectra come when it is done", slug="conflict")
     png = wants_png(request)
@@ -545,7 +322,7 @@ async def _spectrum(
     )
 
 
-SPECTRUM_RESPONSES = {
+SPECTRUM_RESPONSES: dict[int | str, dict[str, Any]] = {
     **PNG_RESPONSE,
     406: PROBLEM_RESPONSES[422] | {"description": "neither JSON nor PNG accepted"},
     409: PROBLEM_RESPONSES[422] | {"description": "the diagnosis is not done"},
@@ -563,11 +340,12 @@ FMAX = Query(gt=0, description="cut at this frequency [Hz]")
 async def get_spectrum(
     request: Request,
     diagnosis_id: str,
+    db: DatabaseDep,
     runner: RunnerDep,
     principal: ReadKey,
     fmax_hz: Annotated[float | None, FMAX] = None,
 ) -> Any:
-    return await _spectrum(request, runner, diagnosis_id, "spectrum", fmax_hz, principal)
+    return await _spectrum(request, db, runner, diagnosis_id, "spectrum", fmax_hz, principal)
 
 
 @router.get(
@@ -579,11 +357,12 @@ async def get_spectrum(
 async def get_envelope(
     request: Request,
     diagnosis_id: str,
+    db: DatabaseDep,
     runner: RunnerDep,
     principal: ReadKey,
     fmax_hz: Annotated[float | None, FMAX] = None,
 ) -> Any:
-    return await _spectrum(request, runner, diagnosis_id, "envelope", fmax_hz, principal)
+    return await _spectrum(request, db, runner, diagnosis_id, "envelope", fmax_hz, principal)
 
 
 # ------------------------------------------------------------------ the stored record
@@ -619,9 +398,8 @@ def content_disposition(filename: str) -> str:
         **PROBLEM_RESPONSES,
     },
 )
-async def get_record(request: Request, diagnosis_id: str, principal: ReadKey) -> Response:
-    row = await load_visible(request, principal, diagnosis_id)
-    store = request.app.state.records
+async def get_record(diagnosis_id: str, db: DatabaseDep, store: RecordsDep, principal: ReadKey) -> Response:
+    row = await load_visible(db, principal, diagnosis_id)
     try:
         key = store.key(row.record_sha256)
     except ValueError:

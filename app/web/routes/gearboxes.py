@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 from fastapi import APIRouter
 
 from app.web.checks import resolve_gearbox_field
@@ -54,8 +55,8 @@ def post_kinematics(body: KinematicsRequest, principal: ReadKey) -> Kinematics:
     table = kinematics(gearbox, body.speed_rpm).as_dict()
     frequencies = {k[:-3]: v for k, v in table.items() if k.endswith("_hz") and not isinstance(v, (tuple, list))}
     seen = {
-        "outer_race_seen_hz": list(table["outer_race_seen_hz"]),
-        "inner_race_seen_hz": list(table["inner_race_seen_hz"]),
+        "outer_race_seen_hz": np.atleast_1d(table["outer_race_seen_hz"]).tolist(),
+        "inner_race_seen_hz": np.atleast_1d(table["inner_race_seen_hz"]).tolist(),
     }
     return Kinematics.model_validate(
         {

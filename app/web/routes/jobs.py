@@ -8,9 +8,10 @@ from app.access.auth import Principal
 from app.core.problems import Problem
 from app.persistence import repository as repo
 from app.persistence.db import JobRow
-from app.web.deps import AnyKey, RunnerDep
+from app.web.database import Database
+from app.web.deps import AnyKey, DatabaseDep, RunnerDep
 from app.web.documents import job_document
-from app.web.routes.common import PROBLEM_RESPONSES, in_db
+from app.web.routes.common import PROBLEM_RESPONSES
 from app.web.schemas import Job
 
 router = APIRouter(prefix="/v1", tags=["jobs"])
@@ -27,9 +28,9 @@ def _may_cancel(principal: Principal, job: JobRow) -> bool:
     return _creator(principal, job)
 
 
-async def _visible(request: Request, principal: Principal, job_id: str) -> tuple[JobRow, JobRow | None]:
+async def _visible(db: Database, principal: Principal, job_id: str) -> tuple[JobRow, JobRow | None]:
     """The job, for a key that may read it: ``read`` within its assets, or the key that created it."""
-    job, waiting_on = await in_db(request, repo.get_job, job_id)
+    job, waiting_on = await db.read(repo.get_job, job_id)
     if job is None:
         raise Problem(404, f"no job {job_id!r}")
     if not (principal.has_scope("read") or _creator(principal, job)):
@@ -41,14 +42,14 @@ async def _visible(request: Request, principal: Principal, job_id: str) -> tuple
 @router.get(
     "/jobs/{job_id}", summary="a job's status and progress (read scope, or its creator)", responses=PROBLEM_RESPONSES
 )
-async def get_job(request: Request, job_id: str, principal: AnyKey) -> Job:
-    job, waiting_on = await _visible(request, principal, job_id)
+async def get_job(job_id: str, db: DatabaseDep, principal: AnyKey) -> Job:
+    job, waiting_on = await _visible(db, principal, job_id)
     return Job.model_validate(job_document(job, waiting_on))
 
 
 @router.delete("/jobs/{job_id}", summary="cancel a job (its creator or an admin key)", responses=PROBLEM_RESPONSES)
-async def cancel_job(request: Request, job_id: str, runner: RunnerDep, principal: AnyKey) -> Job:
-    job, _ = await _visible(request, principal, job_id)
+async def cancel_job(request: Request, db: DatabaseDep, job_id: str, runner: RunnerDep, principal: AnyKey) -> Job:
+    job, _ = await _visible(db, principal, job_id)
     if not _may_cancel(principal, job):
         raise Problem(
             403,
@@ -56,5 +57,5 @@ async def cancel_job(request: Request, job_id: str, runner: RunnerDep, principal
             "build started for diagnoses: an admin key)",
         )
     await runner.cancel(job_id)
-    job, waiting_on = await in_db(request, repo.get_job, job_id)
+    job, waiting_on = await _visible(db, principal, job_id)
     return Job.model_validate(job_document(job, waiting_on))

@@ -42,7 +42,7 @@ async def readyz(request: Request) -> Any:
         return Readiness(status="ready", checks=checks)
     failing = ", ".join(f"{k}: {v}" for k, v in checks.items() if v != "ok")
     response = problem_response(request, Problem(503, f"not ready: {failing}", slug="unavailable"))
-    body = json.loads(response.body)
+    body = json.loads(bytes(response.body))
     body["checks"] = checks
     return JSONResponse(body, status_code=503, media_type="application/problem+json")
 

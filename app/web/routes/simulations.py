@@ -16,12 +16,12 @@ from app.core.problems import Problem, field_problem, input_problem
 from app.persistence import repository as repo
 from app.persistence.db import SimulationRow
 from app.web.checks import check_budget, resolve_gearbox_field
-from app.web.deps import ReadKey, RunnerDep, SettingsDep, SimulateKey
+from app.web.database import Database
+from app.web.deps import BlobsDep, DatabaseDep, ReadKey, RunnerDep, SettingsDep, SimulateKey
 from app.web.documents import simulation_document
 from app.web.routes.common import (
     ACCEPTED,
     PROBLEM_RESPONSES,
-    in_db,
     quota_check,
     raise_failed,
 )
@@ -47,7 +47,12 @@ def _simulation(row: SimulationRow, blobs: Any) -> Simulation:
     },
 )
 async def post_simulation(
-    request: Request, body: SimulationRequest, settings: SettingsDep, runner: RunnerDep, principal: SimulateKey
+    request: Request,
+    db: DatabaseDep,
+    body: SimulationRequest,
+    settings: SettingsDep,
+    runner: RunnerDep,
+    principal: SimulateKey,
 ) -> Any:
     from model.physics.simulation import check_sampling
 
@@ -74,17 +79,16 @@ async def post_simulation(
         outputs=body.outputs,
     )
     params = {**body.model_dump(mode="json"), "gearbox_resolved": gearbox.to_dict()}
-    row = await in_db(
-        request,
+    row = await db.write(
         repo.create_simulation,
         principal.id,
         params,
         quota_check(principal, settings.job_quota_per_key),
-        write=True,
     )
     runner.wake()
-    await runner.wait(row.job_id, settings.sync_budget_s)
-    row = await in_db(request, repo.get_simulation, row.id)
+    if row.job_id is not None:
+        await runner.wait(row.job_id, settings.sync_budget_s)
+    row = await _visible(db, row.id)
     location = {"Location": f"/v1/simulations/{row.id}"}
     if row.status == "pending":
         accepted = Accepted(job_id=row.job_id, simulation_id=row.id, status_url=f"/v1/jobs/{row.job_id}")
@@ -95,8 +99,8 @@ async def post_simulation(
     return JSONResponse(simulation.model_dump(mode="json"), 201, location)
 
 
-async def _visible(request: Request, simulation_id: str) -> SimulationRow:
-    row = await in_db(request, repo.get_simulation, simulation_id)
+async def _visible(db: Database, simulation_id: str) -> SimulationRow:
+    row = await db.read(repo.get_simulation, simulation_id)
     if row is None:
         raise Problem(404, f"no simulation {simulation_id!r}")
     return row
@@ -105,10 +109,12 @@ async def _visible(request: Request, simulation_id: str) -> SimulationRow:
 @router.get(
     "/simulations/{simulation_id}", summary="one simulation", response_model=Simulation, responses=PROBLEM_RESPONSES
 )
-async def get_simulation(request: Request, simulation_id: str, settings: SettingsDep, principal: ReadKey) -> Response:
-    row = await _visible(request, simulation_id)
+async def get_simulation(
+    simulation_id: str, settings: SettingsDep, db: DatabaseDep, blobs: BlobsDep, principal: ReadKey
+) -> Response:
+    row = await _visible(db, simulation_id)
     # read, validated and serialised in a thread: the event loop never holds a document
-    return await asyncio.to_thread(_simulation_response, row, request.app.state.blobs)
+    return await asyncio.to_thread(_simulation_response, row, blobs)
 
 
 def _simulation_response(row: SimulationRow, blobs: Any) -> Response:
@@ -126,16 +132,17 @@ def _simulation_response(row: SimulationRow, blobs: Any) -> Response:
     },
 )
 async def get_signal(
-    request: Request,
     simulation_id: str,
     settings: SettingsDep,
+    db: DatabaseDep,
+    blobs: BlobsDep,
     principal: ReadKey,
     format: Annotated[str, Query(pattern="^(csv|npy|wav)$")] = "npy",
 ) -> Response:
-    row = await _visible(request, simulation_id)
+    row = await _visible(db, simulation_id)
     if row.status != "done":
         raise Problem(409, f"the simulation is {row.status}", slug="conflict")
-    return await asyncio.to_thread(_signal_response, row, request.app.state.blobs, format)
+    return await asyncio.to_thread(_signal_response, row, blobs, format)
 
 
 #: samples per streamed piece of a csv or wav download (64 k rows: about 1.6 MB of csv)

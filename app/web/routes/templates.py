@@ -11,14 +11,13 @@ from fastapi.responses import JSONResponse
 from app.core.problems import Problem, field_problem, input_problem
 from app.persistence import repository as repo
 from app.web.checks import check_budget, resolve_gearbox_field
-from app.web.deps import ReadKey, RunnerDep, SettingsDep, SimulateKey
+from app.web.deps import DatabaseDep, ReadKey, RunnerDep, SettingsDep, SimulateKey
 from app.web.documents import template_document
 from app.web.routes.common import (
     ACCEPTED,
     PROBLEM_RESPONSES,
     decode_cursor,
     encode_cursor,
-    in_db,
     quota_check,
     raise_failed,
 )
@@ -41,7 +40,12 @@ router = APIRouter(prefix="/v1", tags=["templates"])
     },
 )
 async def post_templates(
-    request: Request, body: TemplateRequest, settings: SettingsDep, runner: RunnerDep, principal: SimulateKey
+    request: Request,
+    db: DatabaseDep,
+    body: TemplateRequest,
+    settings: SettingsDep,
+    runner: RunnerDep,
+    principal: SimulateKey,
 ) -> Any:
     from model.diagnosis.chain import template_duration
     from model.diagnosis.templates import TEMPLATE_TURNS, BankSpec
@@ -64,27 +68,29 @@ async def post_templates(
     check_budget(
         gearbox, body.fs_hz, duration, settings, samples_field="duration_s", gearbox_field="gearbox", prefix=("body",)
     )
-    existing, job = await in_db(
-        request,
+    existing, job = await db.write(
         repo.request_templates,
         principal.id,
         spec.key,
         spec.to_params(),
         quota_check(principal, settings.job_quota_per_key),
-        write=True,
     )
     location = {"Location": f"/v1/templates/{spec.key}"}
     if existing is not None:
         return JSONResponse(
             TemplateSet.model_validate(template_document(existing)).model_dump(mode="json"), 200, location
         )
+    if job is None:
+        raise RuntimeError(f"request_templates gave neither the set {spec.key!r} nor its build")
     runner.wake()
     await runner.wait(job.id, settings.sync_budget_s)
-    row = await in_db(request, repo.get_template_set, spec.key)
+    row = await db.read(repo.get_template_set, spec.key)
     if row is None:
-        job, _ = await in_db(request, repo.get_job, job.id)
-        if job.status in ("failed", "cancelled"):
-            raise_failed(job.error)
+        job_now, _ = await db.read(repo.get_job, job.id)
+        if job_now is None:
+            raise Problem(404, f"the build of template set {spec.key!r} was removed meanwhile; post again")
+        if job_now.status in ("failed", "cancelled"):
+            raise_failed(job_now.error)
         accepted = Accepted(job_id=job.id, template_set_id=spec.key, status_url=f"/v1/jobs/{job.id}")
         return JSONResponse(accepted.model_dump(exclude_none=True), 202, location)
     document = await asyncio.to_thread(template_document, row, request.app.state.template_cache)
@@ -97,9 +103,9 @@ async def post_templates(
     responses=PROBLEM_RESPONSES,
 )
 async def get_template(
-    request: Request, template_set_id: str, settings: SettingsDep, principal: ReadKey
+    request: Request, db: DatabaseDep, template_set_id: str, settings: SettingsDep, principal: ReadKey
 ) -> TemplateSet:
-    row = await in_db(request, repo.get_template_set, template_set_id)
+    row = await db.read(repo.get_template_set, template_set_id)
     if row is None:
         raise Problem(404, f"no template set {template_set_id!r}")
     document = await asyncio.to_thread(template_document, row, request.app.state.template_cache)
@@ -112,7 +118,7 @@ async def get_template(
     responses=PROBLEM_RESPONSES,
 )
 async def list_templates(
-    request: Request,
+    db: DatabaseDep,
     principal: ReadKey,
     gearbox: Annotated[str | None, Query(max_length=64)] = None,
     speed_rpm: Annotated[
@@ -130,7 +136,7 @@ async def list_templates(
     if speed_rpm is not None:
         tolerance = 0.5 * SPEED_REUSE_TOLERANCE * speed_rpm
         speed_range = (speed_rpm - tolerance, speed_rpm + tolerance)
-    rows, next_cursor = await in_db(request, repo.list_template_sets, gearbox, speed_range, limit, after)
+    rows, next_cursor = await db.read(repo.list_template_sets, gearbox, speed_range, limit, after)
     return TemplateSetList.model_validate(
         {
             "items": [template_document(r) for r in rows],
