@@ -1,5 +1,6 @@
-"""Regression tests of the adversarial probe (docs/reliability.md, "The adversarial probe"): each test is one
-finding, and failed on the code the probe broke.
+"""Regression tests of the adversarial probe (each finding in docs/notes/reliability-history.md, "The adversarial
+probe, 2026-12-16"; what they hold in docs/reliability.md, "The adversarial probes"): each test is one finding,
+and failed on the code the probe broke.
 
 One service (TestClient, warm bank, 2 workers, keys) serves most tests; the restart test starts its own
 service twice on one data directory. Builds started here are cancelled (by an admin key) as soon as a test

@@ -1,6 +1,7 @@
 """Regression tests of the second adversarial probe's baseline, date and small findings (issue #26, round two;
-docs/reliability.md, "The second probe: baselines, dates and the small findings"). Each failed on the code the
-probe broke."""
+each finding in docs/notes/reliability-history.md, "The second probe, 2026-12-24: baselines, dates and the small
+findings"; what they hold in docs/reliability.md, "The adversarial probes"). Each failed on the code the probe
+broke."""
 
 from __future__ import annotations
 
