@@ -5,7 +5,8 @@ The server has the session's warm template cache, a sync budget of 0 (every uplo
 page follows the job), and a keys file: ``engineer`` (ingest, read, simulate on WTG-01 and WTG-02) and
 ``seed`` (every asset; it posts the history before the tests, WTG-09 among it). The tests sign in with
 the engineer's key, read the fleet, upload a record and watch it reach its diagnosis, read the marked
-envelope lines and zoom, run two reference simulations side by side, and meet a 403 page for WTG-09.
+envelope lines and zoom, read the causes card (in words, inside its border), run two reference
+simulations side by side, and meet a 403 page for WTG-09.
 
 Every request the browser makes goes through a Playwright route that lets only loopback addresses
 through; any other is aborted and fails the test, as does any Content-Security-Policy violation or
@@ -443,6 +444,123 @@ def test_diagnosis_envelope_lines_zoom_and_download(page, console, artifacts):
     download = info.value
     assert download.suggested_filename == console["uploaded_name"]
     assert Path(download.path()).read_text().startswith(HOSTILE)
+
+
+# what sticks out of the causes card: an element or a line of text past its border, or a box that scrolls sideways
+CAUSES_OVERFLOW_JS = """
+() => {
+  const card = document.querySelector('#causes');
+  const box = card.getBoundingClientRect();
+  const [left, right] = [box.left + card.clientLeft, box.left + card.clientLeft + card.clientWidth];
+  const name = (n) => (n.nodeType === 3 ? `text "${n.textContent.trim().slice(0, 40)}"`
+    : `${n.tagName}.${n.className}`);
+  const bad = [];
+  for (const el of [card, ...card.querySelectorAll('*')]) {
+    if (el.clientWidth > 0 && el.scrollWidth > el.clientWidth + 1) {
+      bad.push(`${name(el)} scrolls: ${el.scrollWidth} > ${el.clientWidth} px`);
+    }
+  }
+  const walker = document.createTreeWalker(card, NodeFilter.SHOW_ELEMENT | NodeFilter.SHOW_TEXT);
+  for (let n = walker.nextNode(); n; n = walker.nextNode()) {
+    let rects;
+    if (n.nodeType === 3) {
+      const range = document.createRange();
+      range.selectNodeContents(n);
+      rects = [...range.getClientRects()];
+    } else {
+      rects = [n.getBoundingClientRect()];
+    }
+    for (const r of rects) {
+      if (r.width > 0 && (r.left < left - 0.5 || r.right > right + 0.5)) {
+        bad.push(`${name(n)} spans ${r.left.toFixed(0)}–${r.right.toFixed(0)} px, `
+                 + `the card ${left.toFixed(0)}–${right.toFixed(0)}`);
+      }
+    }
+  }
+  return bad;
+}
+"""
+
+# each cause's row: its label and the text of the row
+CAUSE_ROWS_JS = """
+() => Object.fromEntries([...document.querySelectorAll('#causes li')]
+  .map((li) => [li.querySelector('label').textContent.trim().replace(/ /g, '_'), li.textContent]))
+"""
+
+# a cause a later model might add, with keys the console does not know: read as "key: value", never as JSON
+FUTURE_CAUSE = {
+    "cause": "sun_gear_crack",
+    "probability": 0.0123,
+    "parameter": {
+        "crack_depth_mm": 1.23456,
+        "planets": [1, 3],
+        "tooth_interval": [0.123456, 0.987654],
+        "a_rather_long_identifier_without_any_blank": "x" * 160,
+        "fit": {"chi2": 3.14159, "dof": 7, "beyond": True},
+    },
+}
+
+
+def test_diagnosis_causes_read_as_an_engineer_reads_them(page, console, artifacts):
+    """Each cause's estimate in words and rounded numbers (K_γ, the 1P ripple in %, the degree with its 90 %
+    interval), never JSON, and wrapped inside the card at a wide and a narrow window; a future cause's
+    unknown keys too."""
+    diagnosis = console["ids"]["WTG-01 2026-11-24T10:00:00Z"]  # the 60 % loose record
+    doc = httpx.get(
+        f"{console['base']}/v1/diagnoses/{diagnosis}",
+        headers={"Authorization": f"Bearer {console['keys']['engineer']}"},
+        timeout=30,
+    ).json()
+    causes = {c["cause"]: c["parameter"] for c in doc["severity"]["causes"]}
+    assert {"looseness", "load_sharing", "torque_ripple", "healthy"} <= set(causes), causes
+    sign_in(page, console)
+    page.goto(f"{console['base']}/console/diagnoses/{diagnosis}")
+    page.locator("#causes li").first.wait_for()
+    rows = page.evaluate(CAUSE_ROWS_JS)
+    assert set(rows) == set(causes), rows
+
+    loose = causes["looseness"]
+    lo, hi = loose["interval_percent"]
+    assert f"degree {loose['degree_percent']:.1f} %" in rows["looseness"], rows["looseness"]
+    assert f"90 % interval {lo:.1f}–{hi:.1f} %" in rows["looseness"], rows["looseness"]
+    assert {"1": "one planet loose", "2": "two planets loose", "all": "every planet loose"}[
+        loose["loose_planets"]
+    ] in rows["looseness"], rows["looseness"]
+    share = causes["load_sharing"]
+    k_lo, k_hi = share["k_gamma_interval"]
+    assert f"K_γ {share['k_gamma']:.3f} (90 % interval {k_lo:.3f}–{k_hi:.3f})" in rows["load_sharing"], rows
+    ripple = causes["torque_ripple"]
+    assert f"1P ripple {ripple['ripple_1p_percent']:.1f} % of the mean torque" in rows["torque_ripple"], rows
+    assert "the planets pass the sensor alike" in rows["healthy"], rows["healthy"]
+    if "unexplained" in rows:
+        assert "best fit" in rows["unexplained"] or "none of the modelled causes" in rows["unexplained"], rows
+    card = page.locator("#causes").inner_text()
+    for mark in ("{", "}", '"', "parameter"):
+        assert mark not in card, f"{mark!r} in the causes card: {card}"
+    assert page.evaluate(CAUSES_OVERFLOW_JS) == []
+    check_page(page, artifacts, "diagnosis-causes")
+
+    # a future cause, through the same page: its keys in words, its numbers rounded, its long word wrapped
+    def with_future_cause(route):
+        answer = route.fetch()
+        body = answer.json()
+        body["severity"]["causes"].append(FUTURE_CAUSE)
+        route.fulfill(response=answer, json=body)
+
+    page.route(f"**/v1/diagnoses/{diagnosis}", with_future_cause)
+    for width in (VIEWPORT["width"], 560):
+        page.set_viewport_size({"width": width, "height": VIEWPORT["height"]})
+        page.reload()
+        page.locator("#causes li").nth(len(causes)).wait_for()
+        future = page.evaluate(CAUSE_ROWS_JS)["sun_gear_crack"]
+        for wanted in ("crack depth: 1.23\xa0mm", "at planets 1 and 3", "tooth interval: 0.123–0.988", "chi2: 3.14"):
+            assert wanted in future, future
+        card = page.locator("#causes").inner_text()
+        assert "{" not in card and "}" not in card and '"' not in card, card
+        assert page.evaluate(CAUSES_OVERFLOW_JS) == [], f"at {width} px"
+        page.locator("#causes").screenshot(path=str(artifacts / f"diagnosis-causes-{width}.png"))
+    page.unroute(f"**/v1/diagnoses/{diagnosis}")
+    page.set_viewport_size(VIEWPORT)
 
 
 def test_asset_page(page, console, artifacts):

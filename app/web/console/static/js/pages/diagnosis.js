@@ -47,18 +47,182 @@ export function templateAt(features, degree) {
   };
 }
 
-function causesSection(causes) {
+// ------------------------------------------------------------------ the causes, as a drivetrain engineer reads them
+// Each cause's ``parameter`` (docs/api.md, severity.causes) becomes short facts in words and rounded numbers: the
+// keys a cause is known to carry are read by name, any other key (a future cause's) as "key: value". Never JSON.
+
+const CAUSE_PHRASE = {
+  healthy: "the planets pass the sensor alike",
+  unexplained: "none of the modelled causes fits the lines",
+};
+const FAMILY_WORDS = {
+  healthy: "healthy", load_sharing: "load sharing", torque_ripple: "torque ripple",
+  looseness: "looseness", looseness_1: "one planet loose", looseness_2: "two planets loose",
+  looseness_all: "every planet loose", unexplained: "unexplained",
+};
+const LOOSE_COUNT = { 1: "one planet", 2: "two planets", all: "every planet" };
+// a key's unit suffix, read off its name (degree_percent, eccentric_distance_mm, ...)
+const UNITS = [["_percent", "%"], ["_mm", "mm"], ["_um", "µm"], ["_hz", "Hz"], ["_rpm", "rpm"], ["_kw", "kW"],
+  ["_nm", "N·m"], ["_s", "s"]];
+
+const isNumber = (v) => typeof v === "number" && Number.isFinite(v);
+const isPair = (v) => Array.isArray(v) && v.length === 2 && v.every(isNumber);
+
+/** A percentage's number: one decimal, or two significant digits below 1 (a small ripple is not 0.0 %). */
+function pctNumber(value) {
+  if (!isNumber(value)) return "—";
+  return Math.abs(value) >= 1 || value === 0 ? fixed(value, 1) : num(value, 2);
+}
+
+/** "planet 2", "planets 1 and 3", "planets 1, 2 and 4" (1-based, as the API numbers them). */
+export function planetsText(planets) {
+  const list = (Array.isArray(planets) ? planets : [planets])
+    .filter((p) => isNumber(p) || (typeof p === "string" && p)).map(String);
+  if (!list.length) return null;
+  if (list.length === 1) return `planet ${list[0]}`;
+  return `planets ${list.slice(0, -1).join(", ")} and ${list[list.length - 1]}`;
+}
+
+/** A key in words and the unit its name ends with: "eccentric_distance_mm" → ["eccentric distance", "mm"]. */
+function keyWords(key) {
+  const unit = UNITS.find(([suffix]) => key.toLowerCase().endsWith(suffix) && key.length > suffix.length);
+  const stem = unit ? key.slice(0, -unit[0].length) : key;
+  return [stem.replace(/_/g, " "), unit ? unit[1] : null];
+}
+
+/** Any value, readably: numbers to 3 significant digits, pairs as a range, lists and objects as "key: value". */
+export function readable(value, unit = null) {
+  const withUnit = (text) => (unit ? `${text}\u00a0${unit}` : text);   // no line break before the unit
+  if (value === null || value === undefined) return "—";
+  if (typeof value === "boolean") return value ? "yes" : "no";
+  if (isNumber(value)) return withUnit(num(value, 3));
+  if (typeof value !== "object") return String(value);
+  if (isPair(value)) return withUnit(`${num(value[0], 3)}–${num(value[1], 3)}`);
+  if (Array.isArray(value)) return value.length ? value.map((v) => readable(v, unit)).join(", ") : "none";
+  const entries = Object.entries(value);
+  return entries.length ? entries.map(([k, v]) => keyValue(k, v)).join(", ") : "none";
+}
+
+/** "eccentric distance: 5.75 mm", "best fit (family: looseness_1, chi2: 3.2)". */
+function keyValue(key, value) {
+  const [words, unit] = keyWords(key);
+  const nested = value !== null && typeof value === "object" && !Array.isArray(value) && Object.keys(value).length;
+  return nested ? `${words} (${readable(value, unit)})` : `${words}: ${readable(value, unit)}`;
+}
+
+function looseFacts(par) {
+  const out = [];
+  if (isNumber(par.degree_percent)) {
+    let text = `degree ${percent(par.degree_percent)}`;
+    if (isPair(par.interval_percent)) text += ` (90 % interval ${interval(par.interval_percent)})`;
+    out.push(text);
+  }
+  if (par.beyond_loss_of_contact === true) out.push("beyond loss of contact");
+  if (isNumber(par.eccentric_distance_mm)) out.push(`eccentric distance ${fixed(par.eccentric_distance_mm, 2)}\u00a0mm`);
+  if (par.loose_planets !== null && par.loose_planets !== undefined) {
+    const count = LOOSE_COUNT[par.loose_planets] || `${par.loose_planets} planets`;
+    const probs = par.loose_planets_probability && typeof par.loose_planets_probability === "object"
+      ? par.loose_planets_probability : {};
+    const p = probs[par.loose_planets];
+    const others = Object.entries(probs).filter(([k, v]) => k !== String(par.loose_planets) && isNumber(v))
+      .map(([k, v]) => `${LOOSE_COUNT[k] || `${k} planets`} ${fixed(v, 2)}`);
+    let text = `${count} loose`;
+    if (isNumber(p)) text += ` (probability ${fixed(p, 2)}${others.length ? `; ${others.join(", ")}` : ""})`;
+    out.push(text);
+  }
+  return [out, ["degree_percent", "interval_percent", "beyond_loss_of_contact", "eccentric_distance_mm",
+    "loose_planets", "loose_planets_probability"]];
+}
+
+function loadSharingFacts(par) {
+  const out = [];
+  if (isNumber(par.k_gamma)) {
+    let text = `K_γ ${fixed(par.k_gamma, 3)}`;
+    if (isPair(par.k_gamma_interval)) {
+      text += ` (90 % interval ${fixed(par.k_gamma_interval[0], 3)}–${fixed(par.k_gamma_interval[1], 3)})`;
+    }
+    out.push(text);
+  }
+  if (isNumber(par.load_asymmetry)) {
+    let text = `load asymmetry S ${fixed(par.load_asymmetry, 2)}`;
+    if (isPair(par.load_asymmetry_interval)) {
+      text += ` (${fixed(par.load_asymmetry_interval[0], 2)}–${fixed(par.load_asymmetry_interval[1], 2)})`;
+    }
+    out.push(text);
+  }
+  return [out, ["k_gamma", "k_gamma_interval", "load_asymmetry", "load_asymmetry_interval"]];
+}
+
+function torqueRippleFacts(par) {
+  // ripple_1p_percent (and a ripple_3p_percent, ripple_3p_interval_percent, should the model add one)
+  const out = [];
+  const used = [];
+  const orders = Object.keys(par).map((k) => k.match(/^ripple_(\d+p)_percent$/i)).filter(Boolean);
+  orders.forEach((m, i) => {
+    const order = m[1].toUpperCase();
+    let text = `${order} ripple ${pctNumber(par[m[0]])} % of the mean torque`;
+    const own = `ripple_${m[1]}_interval_percent`;
+    const iv = isPair(par[own]) ? par[own] : i === 0 && isPair(par.interval_percent) ? par.interval_percent : null;
+    if (iv) text += ` (90 % interval ${pctNumber(iv[0])}–${pctNumber(iv[1])} %)`;
+    out.push(text);
+    used.push(m[0], own);
+  });
+  if (orders.length) used.push("interval_percent");
+  return [out, used];
+}
+
+function unexplainedFacts(par) {
+  const fit = par.best_fit && typeof par.best_fit === "object" && !Array.isArray(par.best_fit) ? par.best_fit : null;
+  if (!fit || !Object.keys(fit).length) return [[CAUSE_PHRASE.unexplained], ["best_fit"]];
+  // how well the nearest modelled cause fits the lines
+  const parts = [`best fit ${fit.family ? FAMILY_WORDS[fit.family] || causeName(fit.family) : "—"}`];
+  if (isNumber(fit.chi2)) {
+    parts.push(`χ² = ${num(fit.chi2, 3)}${isNumber(fit.dof) ? ` over ${fit.dof} reads` : ""}`
+      + `${isNumber(fit.p_value) ? ` (p = ${num(fit.p_value, 2)})` : ""}`);
+  }
+  if (isNumber(fit.worst_line)) parts.push(`worst line ${fit.worst_line} f_c`);
+  if (isNumber(fit.gain)) parts.push(`path gain ${num(fit.gain, 3)}`);
+  const rest = Object.fromEntries(Object.entries(fit).filter(([k]) =>
+    !["family", "chi2", "dof", "p_value", "worst_line", "gain"].includes(k)));
+  if (Object.keys(rest).length) parts.push(readable(rest));
+  return [[parts.length > 1 ? `${parts[0]}: ${parts.slice(1).join(", ")}` : parts[0]], ["best_fit"]];
+}
+
+const CAUSE_FACTS = { looseness: looseFacts, load_sharing: loadSharingFacts, torque_ripple: torqueRippleFacts,
+  unexplained: unexplainedFacts };
+
+/** The facts of one cause's estimate, in words: a list of short strings (empty when there is nothing to say).
+ *  ``located``: the planets the diagnosis locates (``severity.planet.planets``, with a keyphasor), for looseness. */
+export function causeFacts(cause, located = null) {
+  const raw = cause.parameter ?? {};
+  if (typeof raw !== "object" || Array.isArray(raw)) return [readable(raw)];
+  const reader = CAUSE_FACTS[cause.cause];
+  const [facts, used] = reader ? reader(raw) : [[], []];
+  if (!facts.length && CAUSE_PHRASE[cause.cause]) facts.push(CAUSE_PHRASE[cause.cause]);
+  // the planets a cause names, whichever the cause
+  for (const key of ["planets", "planet"]) {
+    const where = planetsText(raw[key]);
+    if (where) { facts.push(`at ${where}`); used.push(key); break; }
+  }
+  const where = located && !used.includes("planets") && !used.includes("planet") ? planetsText(located) : null;
+  if (where) facts.push(`at ${where}`);
+  for (const [key, value] of Object.entries(raw)) {
+    if (!used.includes(key)) facts.push(keyValue(key, value));
+  }
+  return facts;
+}
+
+function causesSection(causes, located) {
   const sorted = [...causes].sort((a, b) => b.probability - a.probability);
   return section("Causes", { id: "causes" },
     h("ul", { class: "causes" }, ...sorted.map((c, i) => {
       const id = `cause-${i}`;
-      return h("li", null,
+      const facts = causeFacts(c, c.cause === "looseness" ? located : null);
+      return h("li", { dataset: { cause: c.cause } },
         h("label", { htmlFor: id }, causeName(c.cause)),
         h("meter", { id, min: 0, max: 1, value: Number(c.probability) || 0 }),
-        h("span", { class: "num" }, ` ${num(c.probability, 2)}`),
-        c.parameter !== undefined && c.parameter !== null
-          ? h("span", { class: "muted" }, ` parameter ${typeof c.parameter === "object" ? JSON.stringify(c.parameter) : num(c.parameter, 3)}`)
-          : null);
+        h("span", { class: "num" }, num(c.probability, 2)),
+        facts.length ? h("span", { class: "cause-facts" }, facts.join("; ")) : null);
     })));
 }
 
@@ -147,7 +311,8 @@ export async function renderDiagnosis(root, [diagnosisId]) {
       iso ? h("div", { class: "card" }, h("p", { class: "card-label" }, "ISO 10816-21"),
         h("p", { class: "card-value" }, `zone ${iso.zone || "—"}`),
         h("p", { class: "muted" }, `${num(iso.value, 3)} ${iso.unit}, ${iso.band || ""}`)) : null),
-    Array.isArray(sev.causes) && sev.causes.length ? causesSection(sev.causes) : null,
+    Array.isArray(sev.causes) && sev.causes.length
+      ? causesSection(sev.causes, sev.planet && Array.isArray(sev.planet.planets) ? sev.planet.planets : null) : null,
     sev.baseline ? baselineChange(sev.baseline) : null,
     section("Evidence", { id: "evidence" },
       doc.evidence && doc.evidence.length ? h("ol", { class: "evidence" }, ...doc.evidence.map((e) => h("li", null, e)))
