@@ -42,25 +42,6 @@ def _load_gearbox(spec: str) -> Any:
     return spec
 
 
-def write_signal(path: Path, time_s: np.ndarray, acceleration: np.ndarray, fs_hz: float) -> None:
-    """Write the sensor signal as .npy (1-D, m/s²), .csv (time_s, acceleration_m_s2) or .wav (float32)."""
-    suffix = path.suffix.lower()
-    if suffix == ".npy":
-        np.save(path, acceleration.astype(np.float64), allow_pickle=False)
-    elif suffix == ".csv":
-        with path.open("w", newline="") as fh:
-            fh.write("time_s,acceleration_m_s2\n")
-            np.savetxt(fh, np.column_stack([time_s, acceleration]), delimiter=",", fmt=["%.9f", "%.9e"])
-    elif suffix == ".wav":
-        from scipy.io import wavfile
-
-        if fs_hz != int(fs_hz):
-            raise ValueError("a .wav file needs a whole-number sampling rate")
-        wavfile.write(path, int(fs_hz), acceleration.astype(np.float32))
-    else:
-        raise ValueError(f"unknown output format {suffix!r}; use one of {', '.join(OUTPUT_FORMATS)}")
-
-
 def _check_output(out: Path, fs_hz: float) -> str | None:
     """Why ``out`` cannot be written (checked before any work), or None."""
     if out.suffix.lower() not in OUTPUT_FORMATS:
@@ -142,7 +123,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             progress=progress,
             processes=args.processes if args.processes is not None else os.cpu_count() or 1,
         )
-    write_signal(out, result.time_s, result.sensor_acceleration, result.fs_hz)
+    from model.io.writers import write_signal
+
+    write_signal(out, result.sensor_acceleration, result.fs_hz)
     if args.summary:
         summary = result.summary()
         summary["out"] = str(out)

@@ -557,38 +557,14 @@ def run_simulation(simulation_id: str, job_id: str, params: dict[str, Any]) -> d
     # that a reader who finds it finds the signal files too
     blobs = _blobs()
     folder = "simulations"
-    blobs.put(f"{folder}/{simulation_id}.npy", _npy_bytes(result.sensor_acceleration))
-    # the downloads are files, made here in the worker: the server only streams them
+    from model.io.writers import signal_bytes
+
+    signal = result.sensor_acceleration
     fs = float(params["fs_hz"])
-    blobs.put(f"{folder}/{simulation_id}.csv", _csv_bytes(result.sensor_acceleration, fs))
+    blobs.put(f"{folder}/{simulation_id}.npy", signal_bytes(signal, fs, "npy"))
+    # the downloads are files, made here in the worker: the server only streams them
+    blobs.put(f"{folder}/{simulation_id}.csv", signal_bytes(signal, fs, "csv"))
     if fs == int(fs):
-        blobs.put(f"{folder}/{simulation_id}.wav", _wav_bytes(result.sensor_acceleration, int(fs)))
+        blobs.put(f"{folder}/{simulation_id}.wav", signal_bytes(signal, fs, "wav"))
     blobs.put(f"{folder}/{simulation_id}.json", json.dumps(jsonable(doc), allow_nan=False).encode())
     return jsonable(doc["summary"])
-
-
-def _csv_bytes(samples: np.ndarray, fs: float) -> bytes:
-    import io
-
-    text = io.StringIO()
-    text.write("time_s,acceleration_m_s2\n")
-    np.savetxt(text, np.column_stack([np.arange(samples.size) / fs, samples]), delimiter=",", fmt=["%.9f", "%.9e"])
-    return text.getvalue().encode()
-
-
-def _wav_bytes(samples: np.ndarray, fs: int) -> bytes:
-    import io
-
-    from scipy.io import wavfile
-
-    buf = io.BytesIO()
-    wavfile.write(buf, fs, np.asarray(samples, dtype=np.float32))
-    return buf.getvalue()
-
-
-def _npy_bytes(samples: np.ndarray) -> bytes:
-    import io
-
-    buf = io.BytesIO()
-    np.save(buf, np.asarray(samples, dtype=np.float64), allow_pickle=False)
-    return buf.getvalue()

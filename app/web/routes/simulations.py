@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import asyncio
-import io
-import struct
-from collections.abc import Iterator
 from typing import Annotated, Any
 
 import numpy as np
@@ -27,6 +24,7 @@ from app.web.routes.common import (
 )
 from app.web.schemas import Accepted, Simulation, SimulationRequest
 from model.errors import InputError
+from model.io.writers import signal_pieces, signal_size
 
 router = APIRouter(prefix="/v1", tags=["simulations"])
 
@@ -145,10 +143,6 @@ async def get_signal(
     return await asyncio.to_thread(_signal_response, row, blobs, format)
 
 
-#: samples per streamed piece of a csv or wav download (64 k rows: about 1.6 MB of csv)
-STREAM_SAMPLES = 65536
-
-
 def _signal_response(row: SimulationRow, blobs: Any, format: str) -> Response:
     """The signal as a download: a file the worker wrote with the signal (npy, csv, wav), streamed; for a
     simulation stored before the worker wrote them, converted piece by piece from the memory-mapped .npy.
@@ -180,34 +174,8 @@ def _signal_response(row: SimulationRow, blobs: Any, format: str) -> Response:
     if made.is_file():
         return FileResponse(made, media_type="audio/wav" if format == "wav" else "text/csv", headers=headers)
     # a simulation stored before the worker wrote its downloads: converted piece by piece
-    if format == "wav":
-        headers["Content-Length"] = str(44 + 4 * samples.size)
-        return StreamingResponse(_wav_pieces(samples, int(fs)), media_type="audio/wav", headers=headers)
-    return StreamingResponse(_csv_pieces(samples, fs), media_type="text/csv", headers=headers)
-
-
-def _wav_pieces(samples: np.ndarray, fs: int) -> Iterator[bytes]:
-    """A float32 mono WAVE file (format 3), header first, then the samples piece by piece."""
-    data_bytes = 4 * samples.size
-    yield (
-        b"RIFF"
-        + struct.pack("<I", 36 + data_bytes)
-        + b"WAVE"
-        + b"fmt "
-        + struct.pack("<IHHIIHH", 16, 3, 1, fs, fs * 4, 4, 32)
-        + b"data"
-        + struct.pack("<I", data_bytes)
-    )
-    for start in range(0, samples.size, STREAM_SAMPLES):
-        yield np.asarray(samples[start : start + STREAM_SAMPLES], dtype="<f4").tobytes()
-
-
-def _csv_pieces(samples: np.ndarray, fs: float) -> Iterator[bytes]:
-    yield b"time_s,acceleration_m_s2\n"
-    for start in range(0, samples.size, STREAM_SAMPLES):
-        piece = np.asarray(samples[start : start + STREAM_SAMPLES], dtype=float)
-        text = io.StringIO()
-        np.savetxt(
-            text, np.column_stack([(start + np.arange(piece.size)) / fs, piece]), delimiter=",", fmt=["%.9f", "%.9e"]
-        )
-        yield text.getvalue().encode()
+    size = signal_size(int(samples.size), format)
+    if size is not None:
+        headers["Content-Length"] = str(size)
+    media = "audio/wav" if format == "wav" else "text/csv"
+    return StreamingResponse(signal_pieces(samples, fs, format), media_type=media, headers=headers)
