@@ -35,7 +35,8 @@ import time
 from pathlib import Path
 
 from benchmarks.machine import cpu_model
-from tests.support.crash import Server, crash_round, describe
+from tests.support.crash import crash_round, describe
+from tests.support.process import Server
 
 ROOT = Path(__file__).resolve().parent.parent
 

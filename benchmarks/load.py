@@ -53,7 +53,8 @@ from typing import Any
 import numpy as np
 
 from benchmarks.machine import cpu_model
-from tests.support.crash import Server, call, server_env
+from tests.support.crash import call, server_env
+from tests.support.process import Server
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -31,8 +31,8 @@ import httpx
 import pytest
 from playwright.sync_api import expect
 
-from tests.app.test_service_e2e import Server
 from tests.support import PROJECT_ROOT
+from tests.support.process import Server
 
 pytestmark = [pytest.mark.slow, pytest.mark.browser]
 
@@ -172,7 +172,7 @@ def console(tmp_path_factory, warm_data_dir, record_bytes):
             assert all(d["status"] == "done" for d in listed["items"]), listed
         yield {"base": base, "keys": keys, "ids": ids, "root": root}
     finally:
-        server.kill()
+        server.close()
 
 
 @pytest.fixture(scope="module")
@@ -640,7 +640,7 @@ def test_an_open_service_asks_for_no_key(browser_context, tmp_path, warm_data_di
         assert tab.evaluate("window.__csp") == []
     finally:
         tab.close()
-        server.kill()
+        server.close()
     assert not browser_context.blocked
 
 

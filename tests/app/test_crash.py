@@ -27,7 +27,8 @@ import shutil
 
 import pytest
 
-from tests.support.crash import Server, crash_round, describe
+from tests.support.crash import crash_round, describe
+from tests.support.process import Server
 
 #: the test's burst: posts, concurrent clients, answers seen before the kill
 POSTS = 36

@@ -37,9 +37,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -59,7 +56,7 @@ from schemathesis.specs.openapi.checks import (
 )
 
 from tests.support import PROJECT_ROOT as ROOT
-from tests.support.service import free_port
+from tests.support.process import Server, node_env
 
 OPENAPI = ROOT / "openapi" / "openapi.json"
 FUZZ_EXAMPLES = int(os.environ.get("PLANETSCOPE_FUZZ_EXAMPLES", "25"))
@@ -143,51 +140,19 @@ def flatmap_path_parameters(context: Any, path_parameters: dict[str, Any]) -> An
 
 
 # ------------------------------------------------------------------ the service
-class Service:
-    """A ``planetscope serve`` process, its base URL, key and the ids seeded into it."""
+class Service(Server):
+    """A ``planetscope serve`` process (tests/support/process.py), its key and the ids seeded into it."""
 
     def __init__(self, env: dict[str, str], key: str, log_path: Path):
-        self.port = free_port()
-        self.base_url = f"http://127.0.0.1:{self.port}"
+        super().__init__(env, log_path)
         self.key = key
         self.auth = {"Authorization": f"Bearer {key}"}
-        self.log_path = log_path
-        self._log = open(log_path, "ab")
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "app.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port)],
-            env=env,
-            cwd=ROOT,
-            stdin=subprocess.DEVNULL,
-            stdout=self._log,
-            stderr=self._log,
-            start_new_session=True,
-        )
         self.keys_file = Path(env["PLANETSCOPE_API_KEYS_FILE"])
         self.session = requests.Session()  # for the fixture's own requests
         # for schemathesis: a session's default headers (Accept: */*, ...) would override the case's own
         self.fuzz_session = requests.Session()
         self.fuzz_session.headers.clear()
         self.ids: dict[str, list[str]] = {}
-
-    def log(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors="replace")[-6000:]
-
-    def wait_ready(self, timeout_s: float = READY_TIMEOUT_S) -> None:
-        deadline = time.monotonic() + timeout_s
-        last: Any = None
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise AssertionError(f"serve exited with {self.proc.returncode}:\n{self.log()}")
-            try:
-                answer = self.session.get(f"{self.base_url}/readyz", timeout=5)
-                last = answer.text
-                if answer.status_code == 200:
-                    return
-            except requests.RequestException as exc:
-                last = repr(exc)
-            time.sleep(0.25)
-        raise AssertionError(f"/readyz not 200 within {timeout_s:.0f} s (last: {last}):\n{self.log()}")
 
     def wait_job(self, job_id: str, timeout_s: float = 120.0) -> dict[str, Any]:
         deadline = time.monotonic() + timeout_s
@@ -198,40 +163,24 @@ class Service:
             time.sleep(0.1)
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            try:
-                self.proc.wait(30)
-            except subprocess.TimeoutExpired:
-                pass
-        try:
-            os.killpg(self.proc.pid, signal.SIGKILL)  # the worker pool too
-        except (ProcessLookupError, PermissionError):
-            pass
-        if self.proc.poll() is None:
-            self.proc.wait(10)
+        if self.alive():
+            self.terminate(30)
+        self.close()  # the worker pool too
         self.session.close()
         self.fuzz_session.close()
-        self._log.close()
 
 
 def service_env(data_dir: Path, keys_file: Path) -> dict[str, str]:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PLANETSCOPE_")}
-    env.update(
-        {
-            "PLANETSCOPE_DATA_DIR": str(data_dir),
-            "PLANETSCOPE_WORKERS": "2",
-            "PLANETSCOPE_SYNC_BUDGET_S": "0",
-            "PLANETSCOPE_MAX_SIMULATION_S": "2",
-            "PLANETSCOPE_API_KEYS_FILE": str(keys_file),
-            "PLANETSCOPE_RATE_LIMIT_PER_MINUTE": "600000",
-            "PLANETSCOPE_RATE_BURST": "100000",
-            "PLANETSCOPE_LOG_LEVEL": "WARNING",
-            "PYTHONUNBUFFERED": "1",
-        }
+    return node_env(
+        data_dir,
+        workers=2,
+        sync_budget_s=0,
+        max_simulation_s=2,
+        api_keys_file=keys_file,
+        rate_limit_per_minute=600000,
+        rate_burst=100000,
+        log_level="WARNING",
     )
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
-    return env
 
 
 def seed(service: Service, record: bytes) -> dict[str, list[str]]:

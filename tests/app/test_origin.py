@@ -16,7 +16,7 @@ import shutil
 import httpx
 import pytest
 
-from tests.app.test_service_e2e import Server
+from tests.support.process import Server
 from tests.support.service import post_record
 
 EVIL = "http://attacker.example"
@@ -135,4 +135,4 @@ def test_the_served_process_checks_host_and_origin(tmp_path, warm_data_dir, reco
             assert client.post(f"{base}/v1/diagnoses", **form).status_code in (200, 202)
             assert len(client.get(f"{base}/v1/diagnoses").json()["items"]) == 1
     finally:
-        server.kill()
+        server.close()

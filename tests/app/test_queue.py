@@ -198,8 +198,8 @@ def test_a_worker_node_starts_warm_and_registered_and_exits_1_when_a_consumer_st
 
     import psycopg
 
-    from tests.support.cluster import Worker
     from tests.support.crash import server_env
+    from tests.support.process import Worker
 
     env = server_env(tmp_path / "data", workers=1)
     env.update(

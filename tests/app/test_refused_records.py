@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 from sqlalchemy import create_engine, text
 
-from tests.app.test_service_e2e import Server
+from tests.support.process import Server
 from tests.support.service import FS_HZ, npy_bytes, poll_job, post_record
 
 
@@ -150,7 +150,7 @@ def test_kill_9_during_refusals_leaves_nothing_after_a_restart(tmp_path, warm_da
                 statuses = [f.result() for f in futures]
         assert 0 in statuses or 422 in statuses, statuses
     finally:
-        server.kill()
+        server.close()
     # the old code's leftovers: a record row and file without a diagnosis, and a file without a row
     from app.persistence.blobs import RecordStore
 
@@ -188,4 +188,4 @@ def test_kill_9_during_refusals_leaves_nothing_after_a_restart(tmp_path, warm_da
             referenced = {sha for (sha,) in query(url, "select record_sha256 from diagnoses")}
             assert kept_records(url) == referenced
     finally:
-        server.kill()
+        server.close()

@@ -11,7 +11,8 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.app.test_service_e2e import ROOT, Server
+from tests.support import PROJECT_ROOT as ROOT
+from tests.support.process import Server
 
 #: the connection limit and header deadline of the shared server (the slow-header test fills the limit)
 MAX_CONNECTIONS = 30
@@ -40,7 +41,7 @@ def server(tmp_path_factory):
             srv.wait_ready(client)
         yield srv
     finally:
-        srv.kill()
+        srv.close()
 
 
 def _slow_upload(port: int, length: int) -> socket.socket:

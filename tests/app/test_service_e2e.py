@@ -23,79 +23,15 @@ import httpx
 import pytest
 
 from tests.support import PROJECT_ROOT as ROOT
+from tests.support.process import Server, node_env
 from tests.support.service import free_port
 
 OPENAPI = ROOT / "openapi" / "openapi.json"
-READY_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 30.0
 
 
 def serve_command(host: str, port: int) -> list[str]:
     return [sys.executable, "-m", "app.cli", "serve", "--host", host, "--port", str(port)]
-
-
-class Server:
-    """One ``planetscope serve`` process; stderr goes to a file (a pipe could fill and block it)."""
-
-    def __init__(self, env: dict[str, str], log_path: Path, host: str = "127.0.0.1"):
-        self.port = free_port()
-        self.base_url = f"http://{host}:{self.port}"
-        self.log_path = log_path
-        self._log = open(log_path, "ab")
-        self.proc = subprocess.Popen(
-            serve_command(host, self.port),
-            env=env,
-            cwd=ROOT,
-            stdin=subprocess.DEVNULL,
-            stdout=self._log,
-            stderr=self._log,
-            start_new_session=True,
-        )
-
-    def wait_ready(self, client: httpx.Client, timeout_s: float = READY_TIMEOUT_S) -> dict:
-        deadline = time.monotonic() + timeout_s
-        last = None
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise AssertionError(f"serve exited with {self.proc.returncode} before it was ready:\n{self.log()}")
-            try:
-                answer = client.get(f"{self.base_url}/readyz", timeout=5)
-                last = answer.json()
-                if answer.status_code == 200:
-                    return last
-            except httpx.TransportError as exc:
-                last = repr(exc)
-            time.sleep(0.25)
-        raise AssertionError(f"/readyz not 200 within {timeout_s:.0f} s (last: {last}):\n{self.log()}")
-
-    def terminate(self, timeout_s: float = STOP_TIMEOUT_S) -> tuple[int | None, float]:
-        """SIGTERM; (exit code or None if it did not exit in time, seconds taken)."""
-        started = time.monotonic()
-        self.proc.send_signal(signal.SIGTERM)
-        try:
-            code = self.proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            code = None
-        return code, time.monotonic() - started
-
-    def kill(self) -> None:
-        """Make sure nothing of it is left: the process and anything in its session (the worker pool)."""
-        if self.proc.poll() is None:
-            try:
-                os.killpg(self.proc.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-            self.proc.wait(10)
-        else:
-            try:
-                os.killpg(self.proc.pid, signal.SIGKILL)  # stray workers of an exited server
-            except (ProcessLookupError, PermissionError):
-                pass
-        self._log.close()
-
-    def log(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors="replace")[-6000:]
 
 
 @pytest.fixture
@@ -107,17 +43,7 @@ def service_env(tmp_path, warm_data_dir):
     shutil.copytree(warm_data_dir / "templates", data_dir / "templates")
     keys_file = tmp_path / "keys.json"
     key = KeyStore(keys_file).create("e2e", ["ingest", "read"], ["*"])
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PLANETSCOPE_")}
-    env.update(
-        {
-            "PLANETSCOPE_DATA_DIR": str(data_dir),
-            "PLANETSCOPE_WORKERS": "2",
-            "PLANETSCOPE_SYNC_BUDGET_S": "0",
-            "PLANETSCOPE_API_KEYS_FILE": str(keys_file),
-            "PYTHONUNBUFFERED": "1",
-        }
-    )
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
+    env = node_env(data_dir, workers=2, sync_budget_s=0, api_keys_file=keys_file)
     return env, key
 
 
@@ -134,7 +60,7 @@ def servers():
 
     yield Starter()
     for server in started:
-        server.kill()
+        server.close()
 
 
 def check_log(text: str, key: str) -> int:
@@ -213,16 +139,16 @@ def test_serve_post_poll_restart(service_env, servers, record_bytes, tmp_path):
             "the served OpenAPI document differs from openapi/openapi.json (regenerate: planetscope openapi --out ...)"
         )
 
-        code, seconds = first.terminate()
-        assert code == 0, f"serve exited with {code} after SIGTERM ({seconds:.1f} s):\n{first.log()}"
+        code = first.terminate(STOP_TIMEOUT_S)
+        assert code == 0, f"serve exited with {code} after SIGTERM (in {STOP_TIMEOUT_S:.0f} s):\n{first.log()}"
 
         second = servers.start(env, tmp_path / "serve-2.log")
         second.wait_ready(client)
         again = client.get(f"{second.base_url}/v1/diagnoses/{accepted['diagnosis_id']}", headers=auth)
         assert again.status_code == 200, again.text
         assert again.json() == diagnosis
-        code, seconds = second.terminate()
-        assert code == 0, f"serve exited with {code} after SIGTERM ({seconds:.1f} s):\n{second.log()}"
+        code = second.terminate(STOP_TIMEOUT_S)
+        assert code == 0, f"serve exited with {code} after SIGTERM (in {STOP_TIMEOUT_S:.0f} s):\n{second.log()}"
 
     logs = (tmp_path / "serve-1.log").read_text(errors="replace")
     assert check_log(logs, key) >= 3

@@ -318,7 +318,8 @@ def test_serve_killed_leaves_no_worker_behind(tmp_path):
     worker processes end within seconds instead of living on as orphans."""
     import httpx
 
-    from tests.support.crash import Server, server_env
+    from tests.support.crash import server_env
+    from tests.support.process import Server
 
     server = Server(server_env(tmp_path / "data", workers=2), tmp_path / "serve.log")
     try:

@@ -9,71 +9,14 @@ SIGCONT a whole node; :meth:`Cluster.close` kills whatever is left, even after a
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import httpx
 
-from tests.support import PROJECT_ROOT
-from tests.support.crash import Server, _group_members, read_log, server_env
-
-
-class Worker:
-    """One ``planetscope worker`` process in its own session."""
-
-    def __init__(self, name: str, env: dict[str, str], log_path: Path):
-        self.name = name
-        self.log_path = log_path
-        self._log = open(log_path, "ab")
-        #: where this process's output begins: a node restarted under its name appends to the same file
-        self.log_start = self._log.tell()
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "app.cli", "worker"],
-            env=env,
-            cwd=PROJECT_ROOT,
-            stdin=subprocess.DEVNULL,
-            stdout=self._log,
-            stderr=self._log,
-            start_new_session=True,
-        )
-        self.pgid = self.proc.pid
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def signal_group(self, sig: int) -> None:
-        try:
-            os.killpg(self.pgid, sig)
-        except ProcessLookupError:
-            pass
-
-    def pool_pids(self) -> list[int]:
-        return [pid for pid, state in _group_members(self.pgid) if pid != self.proc.pid and state != "Z"]
-
-    def terminate(self, timeout_s: float = 60.0) -> int | None:
-        self.proc.send_signal(signal.SIGTERM)
-        try:
-            return self.proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            return None
-
-    def close(self) -> None:
-        self.signal_group(signal.SIGCONT)
-        self.signal_group(signal.SIGKILL)
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            pass
-        self._log.close()
-
-    def log(self, limit: int = 6000) -> str:
-        """The end of this process's output (not of an earlier process of the same node)."""
-        return read_log(self.log_path, self.log_start, limit)
+from tests.support.crash import server_env
+from tests.support.process import Server, Worker, read_log
 
 
 class Cluster:

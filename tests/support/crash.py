@@ -7,11 +7,7 @@ import collections
 import datetime as dt
 import hashlib
 import json
-import os
-import signal
 import sqlite3
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterable
@@ -22,12 +18,10 @@ from typing import Any
 import httpx
 import numpy as np
 
-from tests.support import PROJECT_ROOT as ROOT
-from tests.support.service import free_port
+from tests.support.process import Server, node_env
 
 FS_HZ = 5120
 SPEED_RPM = 12
-READY_TIMEOUT_S = 90.0
 DONE_TIMEOUT_S = 120.0
 BASE_TIME = dt.datetime(2026, 1, 1, tzinfo=dt.UTC)
 
@@ -37,122 +31,7 @@ def server_env(
     data_dir: Path, *, workers: int = 2, sync_budget_s: float = 0.5, log_level: str = "INFO"
 ) -> dict[str, str]:
     """The environment of a keyless (loopback) server on ``data_dir``."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PLANETSCOPE_")}
-    env.update(
-        {
-            "PLANETSCOPE_DATA_DIR": str(data_dir),
-            "PLANETSCOPE_WORKERS": str(workers),
-            "PLANETSCOPE_SYNC_BUDGET_S": str(sync_budget_s),
-            "PLANETSCOPE_LOG_LEVEL": log_level,
-            "PYTHONUNBUFFERED": "1",
-        }
-    )
-    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])
-    return env
-
-
-def _group_members(pgid: int) -> list[tuple[int, str]]:
-    """(pid, state) of every process of group ``pgid`` (from /proc; state Z is a zombie)."""
-    members = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-        except OSError:
-            continue
-        fields = stat[stat.rfind(")") + 2 :].split()
-        if int(fields[2]) == pgid:
-            members.append((int(entry.name), fields[0]))
-    return members
-
-
-class Server:
-    """One ``planetscope serve`` process in its own session (its worker processes share its group)."""
-
-    def __init__(self, env: dict[str, str], log_path: Path):
-        self.port = free_port()
-        self.base_url = f"http://127.0.0.1:{self.port}"
-        self.log_path = log_path
-        self._log = open(log_path, "ab")
-        #: where this process's output begins (a server restarted on the same log file appends to it)
-        self.log_start = self._log.tell()
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "app.cli", "serve", "--host", "127.0.0.1", "--port", str(self.port)],
-            env=env,
-            cwd=ROOT,
-            stdin=subprocess.DEVNULL,
-            stdout=self._log,
-            stderr=self._log,
-            start_new_session=True,
-        )
-        self.pgid = self.proc.pid
-
-    def wait_ready(self, client: httpx.Client, timeout_s: float = READY_TIMEOUT_S) -> float:
-        """Poll /readyz until 200; the seconds it took."""
-        started = time.monotonic()
-        last: Any = None
-        while time.monotonic() - started < timeout_s:
-            if self.proc.poll() is not None:
-                raise AssertionError(f"serve exited with {self.proc.returncode} before it was ready:\n{self.log()}")
-            try:
-                answer = client.get(f"{self.base_url}/readyz", timeout=5)
-                last = answer.text
-                if answer.status_code == 200:
-                    return time.monotonic() - started
-            except httpx.TransportError as exc:
-                last = repr(exc)
-            time.sleep(0.2)
-        raise AssertionError(f"/readyz not 200 within {timeout_s:.0f} s (last: {last}):\n{self.log()}")
-
-    def worker_pids(self) -> list[int]:
-        return [pid for pid, state in _group_members(self.pgid) if pid != self.proc.pid and state != "Z"]
-
-    def sigkill_group(self, timeout_s: float = 10.0) -> list[int]:
-        """SIGKILL the server and its workers at once; the pids of the group still running after it (none)."""
-        try:
-            os.killpg(self.pgid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-        self.proc.wait(timeout_s)
-        deadline = time.monotonic() + timeout_s
-        while True:
-            alive = [pid for pid, state in _group_members(self.pgid) if state != "Z"]
-            if not alive or time.monotonic() > deadline:
-                return alive
-            time.sleep(0.05)
-
-    def terminate(self, timeout_s: float = 60.0) -> int | None:
-        """SIGTERM (graceful stop); its exit code, or None if it did not exit in time."""
-        self.proc.send_signal(signal.SIGTERM)
-        try:
-            return self.proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            return None
-
-    def close(self) -> None:
-        """Nothing of it is left: the process and any stray worker of its group."""
-        try:
-            os.killpg(self.pgid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
-        try:
-            self.proc.wait(10)
-        except subprocess.TimeoutExpired:
-            pass
-        self._log.close()
-
-    def log(self) -> str:
-        """The end of this process's output."""
-        return read_log(self.log_path, self.log_start)
-
-
-def read_log(path: Path, start: int = 0, limit: int = 6000) -> str:
-    """The last ``limit`` characters of log file ``path`` from byte ``start`` on (a node restarted on the same
-    file appends to it)."""
-    with open(path, "rb") as f:
-        f.seek(start)
-        return f.read().decode(errors="replace")[-limit:]
+    return node_env(data_dir, workers=workers, sync_budget_s=sync_budget_s, log_level=log_level)
 
 
 # ---------------------------------------------------------------- the posts

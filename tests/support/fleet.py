@@ -147,7 +147,8 @@ def fleet_server(
     from app.access.keys import KeyStore
     from app.persistence.db import make_engine, migrate
     from app.persistence.sessions import WriteSessions
-    from tests.support.crash import Server, server_env
+    from tests.support.crash import server_env
+    from tests.support.process import Server
 
     data = Path(root) / "data"
     data.mkdir(parents=True, exist_ok=True)
