@@ -397,6 +397,21 @@ class SeverityOut(BaseModel):
     baseline: BaselineComparison | None = Field(
         None, description="the change since the asset's own healthy baseline, when it has one"
     )
+    single_record_state: Literal["normal", "watch", "alarm"] | None = Field(
+        None, description="with a baseline: the state this record alone would have (null without one)"
+    )
+    power: dict[str, Any] | None = Field(
+        None,
+        description="whether the power was given, the power grid [kW] the verdict was averaged over, its "
+        "posterior and the estimate",
+    )
+    goodness_of_fit: dict[str, Any] | None = Field(
+        None, description="how well the best template fits the record's reads (χ², degrees of freedom, p)"
+    )
+    sensor_gain: float | None = Field(None, description="the path gain the planet-pass lines gave [-]")
+    planet: dict[str, Any] | None = Field(
+        None, description="which planet is loose, when a keyphasor or tacho tells; otherwise why not"
+    )
 
 
 class Iso10816(BaseModel):
