@@ -110,6 +110,32 @@ def refusal_problem(error: dict[str, Any]) -> Problem:
     return field_problem(field, error["detail"], prefix=("body",), slug="invalid-record")
 
 
+async def accept_correction(
+    db: Database, records: Any, principal: Principal, row: DiagnosisRow, checked: CheckedRecord, fields: list[str]
+) -> tuple[DiagnosisRow | None, bool]:
+    """Commit the correction of diagnosis ``row`` with the checked record's metadata: (the new diagnosis, whether
+    this call made it; None when ``row`` was discarded meanwhile). Refused as gone when the sweep took the
+    record's bytes between their check and the commit."""
+    exempt = principal.anonymous or principal.has_scope("admin")
+
+    def accept(session: Any) -> tuple[DiagnosisRow | None, bool]:
+        try:
+            return repo.accept_correction(
+                session,
+                diagnosis_id=row.id,
+                owner=principal.id,
+                meta=checked.stored_meta,
+                record_info=checked.record_info,
+                corrected_fields=fields,
+                records=records,
+                quota_exempt=exempt,
+            )
+        except repo.RecordGone:
+            raise corrections.gone_problem(row) from None
+
+    return await db.write(accept)
+
+
 class PostAnswers:
     """The answers of the posts that create diagnoses, in one service process (``app.state.answers``)."""
 
@@ -204,24 +230,7 @@ class PostAnswers:
         """A repost with other metadata of a record the analysis refused after its 202: a correction of the
         refused diagnosis (it supersedes it), with the bytes this post brings stored again."""
         await asyncio.to_thread(records.put, data)
-        exempt = principal.anonymous or principal.has_scope("admin")
-
-        def accept(session: Any) -> tuple[DiagnosisRow | None, bool]:
-            try:
-                return repo.accept_correction(
-                    session,
-                    diagnosis_id=row.id,
-                    owner=principal.id,
-                    meta=checked.stored_meta,
-                    record_info=checked.record_info,
-                    corrected_fields=fields,
-                    records=records,
-                    quota_exempt=exempt,
-                )
-            except repo.RecordGone:  # the sweep took the bytes between the write and the commit: refused as gone
-                raise corrections.gone_problem(row) from None
-
-        new, created = await db.write(accept)
+        new, created = await accept_correction(db, records, principal, row, checked, fields)
         if new is None:
             raise _key_conflict("the diagnosis this post repeats was discarded meanwhile; post again")
         response.headers["Location"] = f"/v1/diagnoses/{new.id}"

@@ -21,7 +21,7 @@ from app.jobs import tasks
 from app.persistence import repository as repo
 from app.persistence.db import DiagnosisRow
 from app.web import corrections, ingest
-from app.web.answers import diagnosis_answer
+from app.web.answers import accept_correction, diagnosis_answer
 from app.web.database import Database
 from app.web.deps import AnswersDep, DatabaseDep, IngestKey, ReadKey, RecordsDep, RunnerDep, SettingsDep
 from app.web.documents import diagnosis_document, spectrum_lines
@@ -190,29 +190,12 @@ async def correct_diagnosis(
         corrections.merged_metadata(old, changes)  # a bad field is named first, as for an upload
         raise corrections.gone_problem(old)
     checked, fields = await asyncio.to_thread(corrections.check_correction, old, changes, data, settings)
-    exempt = principal.anonymous or principal.has_scope("admin")
     row: DiagnosisRow | None = None
     created = False
     if old.superseded_by is None:
         if not fields:
             raise corrections.nothing_to_correct()
-
-        def accept(session: Any) -> tuple[DiagnosisRow | None, bool]:
-            try:
-                return repo.accept_correction(
-                    session,
-                    diagnosis_id=old.id,
-                    owner=principal.id,
-                    meta=checked.stored_meta,
-                    record_info=checked.record_info,
-                    corrected_fields=fields,
-                    records=records,
-                    quota_exempt=exempt,
-                )
-            except repo.RecordGone:
-                raise corrections.gone_problem(old) from None
-
-        row, created = await db.write(accept)
+        row, created = await accept_correction(db, records, principal, old, checked, fields)
     else:
         row = await db.read(repo.get_diagnosis, old.superseded_by)
     if row is None:
