@@ -21,9 +21,9 @@ import io
 import math
 import numbers
 import threading
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from datetime import UTC, datetime
-from typing import Any, cast
+from typing import Any, TypeVar, cast
 
 import numpy as np
 from matplotlib import dates as mdates
@@ -75,16 +75,17 @@ SIDEBAND_ORDERS = 8.5
 
 #: Held while a figure is built and rendered (see the module docstring).
 _RENDER_LOCK = threading.Lock()
+T = TypeVar("T")
 
 
 # --------------------------------------------------------------------------- helpers
 
 
-def _serialised(render):
+def _serialised(render: Callable[..., T]) -> Callable[..., T]:
     """Run ``render`` holding `_RENDER_LOCK`."""
 
     @functools.wraps(render)
-    def wrapper(*args, **kwargs):
+    def wrapper(*args: Any, **kwargs: Any) -> T:
         with _RENDER_LOCK:
             return render(*args, **kwargs)
 
