@@ -1,7 +1,7 @@
 """Assembly: from a :class:`Gearbox`, an operating point and the faults to the kernel's arrays.
 
 Each element (supports, meshes, bearing chain) contributes its rows; the
-layouts are the constants of :mod:`model.kernel`. The result, :class:`System`,
+layouts are the constants of :mod:`model.physics.layout`. The result, :class:`System`,
 is what the static solver, the integrator and ``solve_ivp`` all drive, so the
 three see exactly the same equations.
 """
@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from . import kernel as K
+from . import layout as L
 from .elements import mesh_damping, mesh_phases, mesh_stiffness_table
 from .kinematics import kinematics
 from .parameters import Gearbox, OperatingPoint, ParameterError, TorqueRipple, resolve_torque_ripple
@@ -65,7 +65,7 @@ KernelArgs = tuple[
 class System:
     """The assembled equations of motion M q̈ = Q(q, q̇, t), ready for the kernel.
 
-    Attributes are the kernel's arrays (layouts in :mod:`model.kernel`) plus
+    Attributes are the kernel's arrays (layouts in :mod:`model.physics.layout`) plus
     what post-processing needs. ``faults`` maps planet number (1-based) to
     fault degree [%].
     """
@@ -95,7 +95,7 @@ class System:
         return self.mass.shape[0]
 
     def force_args(self) -> ForceArgs:
-        """The arrays of the force functions (:func:`model.kernel.static_forces` and its Jacobian) after
+        """The arrays of the force functions (:func:`model.physics.kernel.static_forces` and its Jacobian) after
         ``(q, t)``."""
         return (
             self.glob,
@@ -110,7 +110,7 @@ class System:
         )
 
     def kernel_args(self) -> KernelArgs:
-        """The arrays in the order of :func:`model.kernel.rhs` after ``(t, y)``: the inverse mass, then
+        """The arrays in the order of :func:`model.physics.kernel.rhs` after ``(t, y)``: the inverse mass, then
         :meth:`force_args`."""
         return (self.inv_mass, *self.force_args())
 
@@ -149,26 +149,26 @@ def assemble(
     n_planets = g.planets
     faults = check_faults(faults, n_planets)
     kin = kinematics(gearbox, operating_point.speed_rpm)
-    n_dof = K.CENTRAL_DOFS + K.PLANET_DOFS * n_planets
+    n_dof = L.CENTRAL_DOFS + L.PLANET_DOFS * n_planets
 
     # -- masses: translational m_j, torsional J_j / r_j² on the u coordinates
     mass = np.empty(n_dof)
-    mass[[K.XC, K.YC]] = gearbox.carrier.mass
-    mass[K.UC] = gearbox.carrier_torsional_mass
-    mass[[K.XR, K.YR]] = gearbox.ring.mass
-    mass[K.UR] = gearbox.ring_torsional_mass
-    mass[[K.XS, K.YS]] = gearbox.sun.mass
-    mass[K.US] = gearbox.sun_torsional_mass
+    mass[[L.XC, L.YC]] = gearbox.carrier.mass
+    mass[L.UC] = gearbox.carrier_torsional_mass
+    mass[[L.XR, L.YR]] = gearbox.ring.mass
+    mass[L.UR] = gearbox.ring_torsional_mass
+    mass[[L.XS, L.YS]] = gearbox.sun.mass
+    mass[L.US] = gearbox.sun_torsional_mass
     for n in range(n_planets):
-        p = K.CENTRAL_DOFS + K.PLANET_DOFS * n
-        mass[p + K.PX] = mass[p + K.PY] = gearbox.planet_mass
-        mass[p + K.PU] = gearbox.planet_torsional_mass
-        mass[p + K.PXI] = mass[p + K.PYI] = b.inner_ring_mass
-        mass[p + K.PXO] = mass[p + K.PYO] = b.outer_ring_mass
+        p = L.CENTRAL_DOFS + L.PLANET_DOFS * n
+        mass[p + L.PX] = mass[p + L.PY] = gearbox.planet_mass
+        mass[p + L.PU] = gearbox.planet_torsional_mass
+        mass[p + L.PXI] = mass[p + L.PYI] = b.inner_ring_mass
+        mass[p + L.PXO] = mass[p + L.PYO] = b.outer_ring_mass
 
     # -- supports (section 6): k, c per central dof; the carrier has no torsional support
-    central = np.zeros((K.CENTRAL_DOFS, 2))
-    for base, member in ((K.XC, gearbox.carrier), (K.XR, gearbox.ring), (K.XS, gearbox.sun)):
+    central = np.zeros((L.CENTRAL_DOFS, 2))
+    for base, member in ((L.XC, gearbox.carrier), (L.XR, gearbox.ring), (L.XS, gearbox.sun)):
         central[base, :] = central[base + 1, :] = (member.support_stiffness, member.support_damping)
         if member.torsional_support_stiffness > 0:
             central[base + 2, :] = (member.torsional_support_stiffness, member.support_damping)
@@ -177,8 +177,8 @@ def assemble(
     t_in = operating_point.input_torque
     t_out = t_in * g.sun_teeth / (g.sun_teeth + g.ring_teeth)
     load = np.zeros(n_dof)
-    load[K.UC] = -t_in / g.carrier_radius
-    load[K.US] = t_out / g.sun_base_radius
+    load[L.UC] = -t_in / g.carrier_radius
+    load[L.US] = t_out / g.sun_base_radius
 
     # -- meshes (section 3): sun meshes 0..N−1, ring meshes N..2N−1
     gamma_sun, gamma_ring = mesh_phases(g.sun_teeth, g.ring_teeth, n_planets, g.ring_sun_mesh_phase)
@@ -189,25 +189,25 @@ def assemble(
         g.mesh_damping_ratio, g.mean_mesh_stiffness, gearbox.ring_torsional_mass, gearbox.planet_torsional_mass
     )
     mesh_int = np.zeros((2 * n_planets, 3), dtype=np.int64)
-    mesh_real = np.zeros((2 * n_planets, K.MESH_REAL_SIZE))
+    mesh_real = np.zeros((2 * n_planets, L.MESH_REAL_SIZE))
     mesh_offset = errors.per_planet("mesh_error_offset_m", n_planets)  # Δē_n (Eq. 102)
     eccentricity = errors.per_planet("planet_eccentricity_m", n_planets)  # ε_n (Eq. 103)
     eccentricity_phase = errors.per_planet("planet_eccentricity_phase_rad", n_planets)
     for n in range(n_planets):
         for m, central_dof, usign, asign, gamma, c, table in (
-            (n, K.XS, 1.0, -1.0, gamma_sun[n], c_sun, 0),
-            (n_planets + n, K.XR, -1.0, 1.0, gamma_ring[n], c_ring, 1),
+            (n, L.XS, 1.0, -1.0, gamma_sun[n], c_sun, 0),
+            (n_planets + n, L.XR, -1.0, 1.0, gamma_ring[n], c_ring, 1),
         ):
             mesh_int[m] = (central_dof, n, table)
-            mesh_real[m, K.M_USIGN] = usign
-            mesh_real[m, K.M_ASIGN] = asign
-            mesh_real[m, K.M_GAMMA] = gamma
-            mesh_real[m, K.M_DAMPING] = c
-            mesh_real[m, K.M_E_MEAN] = g.transmission_error_mean + mesh_offset[n]
-            mesh_real[m, K.M_E_AMP] = g.transmission_error_amplitude
+            mesh_real[m, L.M_USIGN] = usign
+            mesh_real[m, L.M_ASIGN] = asign
+            mesh_real[m, L.M_GAMMA] = gamma
+            mesh_real[m, L.M_DAMPING] = c
+            mesh_real[m, L.M_E_MEAN] = g.transmission_error_mean + mesh_offset[n]
+            mesh_real[m, L.M_E_AMP] = g.transmission_error_amplitude
             # the planet's run-out seen along each line of action: + α on the sun mesh, − α on the ring mesh
-            mesh_real[m, K.M_ECC_AMP] = eccentricity[n]
-            mesh_real[m, K.M_ECC_PHASE] = eccentricity_phase[n] - asign * g.pressure_angle_rad
+            mesh_real[m, L.M_ECC_AMP] = eccentricity[n]
+            mesh_real[m, L.M_ECC_PHASE] = eccentricity_phase[n] - asign * g.pressure_angle_rad
     tables = np.vstack(
         [
             mesh_stiffness_table(g.mean_mesh_stiffness, g.contact_ratio_sun, g.fourier_terms, STIFFNESS_TABLE_POINTS),
@@ -219,53 +219,53 @@ def assemble(
     # -- bearing chains (sections 4–5)
     omega_p = kin.planet_spin_rad_s
     pin_radial, pin_tangential = errors.pin_errors(n_planets)  # Eqs. (100)–(101)
-    brg = np.zeros((n_planets, K.BRG_SIZE))
+    brg = np.zeros((n_planets, L.BRG_SIZE))
     for n in range(n_planets):
         degree = faults.get(n + 1, 0.0)
         loose = degree > 0.0
         eccentric = degree / 100.0 * ch.max_eccentric_distance
-        brg[n, K.B_KB] = b.contact_stiffness
-        brg[n, K.B_EXP] = b.contact_exponent
-        brg[n, K.B_EPS] = b.radial_clearance
-        brg[n, K.B_CB] = b.roller_damping
-        brg[n, K.B_KPIN] = ch.pin_stiffness
-        brg[n, K.B_CPIN] = ch.pin_damping
-        brg[n, K.B_KD] = ch.fit_stiffness_loose if loose else ch.fit_stiffness_normal
-        brg[n, K.B_CD] = ch.fit_damping
-        brg[n, K.B_KR] = ch.bore_contact_stiffness
-        brg[n, K.B_CN] = ch.fit_clearance + eccentric
-        brg[n, K.B_GAMMA] = 1.0 if loose else 0.0
-        brg[n, K.B_MU] = ch.friction_coefficient
+        brg[n, L.B_KB] = b.contact_stiffness
+        brg[n, L.B_EXP] = b.contact_exponent
+        brg[n, L.B_EPS] = b.radial_clearance
+        brg[n, L.B_CB] = b.roller_damping
+        brg[n, L.B_KPIN] = ch.pin_stiffness
+        brg[n, L.B_CPIN] = ch.pin_damping
+        brg[n, L.B_KD] = ch.fit_stiffness_loose if loose else ch.fit_stiffness_normal
+        brg[n, L.B_CD] = ch.fit_damping
+        brg[n, L.B_KR] = ch.bore_contact_stiffness
+        brg[n, L.B_CN] = ch.fit_clearance + eccentric
+        brg[n, L.B_GAMMA] = 1.0 if loose else 0.0
+        brg[n, L.B_MU] = ch.friction_coefficient
         # the loose outer ring lags the planet's spin by the fraction s: Ω_slip = −s Ω_p
         # (docs/model.md §11: Ω_slip = +s Ω_p with the signed Ω_p would make friction feed the vibration)
-        brg[n, K.B_SLIP] = -ch.slip_ratio * omega_p if loose else 0.0
-        brg[n, K.B_RO] = b.outer_ring_radius
-        brg[n, K.B_VEPS] = ch.friction_regularisation_speed
-        brg[n, K.B_IMB] = b.inner_ring_mass * eccentric * omega_p**2
-        brg[n, K.B_PSI0] = gearbox.initial_carrier_angle_rad + 2.0 * math.pi * n / n_planets
-        brg[n, K.B_PIN_ER] = pin_radial[n]
-        brg[n, K.B_PIN_ET] = pin_tangential[n]
+        brg[n, L.B_SLIP] = -ch.slip_ratio * omega_p if loose else 0.0
+        brg[n, L.B_RO] = b.outer_ring_radius
+        brg[n, L.B_VEPS] = ch.friction_regularisation_speed
+        brg[n, L.B_IMB] = b.inner_ring_mass * eccentric * omega_p**2
+        brg[n, L.B_PSI0] = gearbox.initial_carrier_angle_rad + 2.0 * math.pi * n / n_planets
+        brg[n, L.B_PIN_ER] = pin_radial[n]
+        brg[n, L.B_PIN_ET] = pin_tangential[n]
     j = np.arange(b.rollers)
     # roller j's angle in the set, 2π j / J: row 0 cosines, row 1 sines (contiguous rows, so the roller
     # loop of the kernel vectorises)
     roller_cs = np.vstack([np.cos(2 * np.pi * j / b.rollers), np.sin(2 * np.pi * j / b.rollers)])
 
-    glob = np.zeros(K.GLOB_SIZE)
-    glob[K.G_OMEGA_C] = operating_point.carrier_rad_s
-    glob[K.G_MESH_HZ] = kin.mesh_hz
-    glob[K.G_OMEGA_M] = 2.0 * math.pi * kin.mesh_hz
-    glob[K.G_OMEGA_ROLLER] = operating_point.carrier_rad_s + kin.cage_rad_s
-    glob[K.G_OMEGA_IMB] = operating_point.carrier_rad_s + omega_p
-    glob[K.G_COS_ALPHA] = math.cos(g.pressure_angle_rad)
-    glob[K.G_SIN_ALPHA] = math.sin(g.pressure_angle_rad)
-    glob[K.G_R_C] = g.carrier_radius
-    glob[K.G_R_BP] = g.planet_base_radius
-    glob[K.G_TABLE_POINTS] = STIFFNESS_TABLE_POINTS
-    glob[K.G_RIPPLE_A1] = ripple.p1
-    glob[K.G_RIPPLE_PHI1] = ripple.p1_phase_rad
-    glob[K.G_RIPPLE_A3] = ripple.p3
-    glob[K.G_RIPPLE_PHI3] = ripple.p3_phase_rad
-    glob[K.G_OMEGA_P] = omega_p
+    glob = np.zeros(L.GLOB_SIZE)
+    glob[L.G_OMEGA_C] = operating_point.carrier_rad_s
+    glob[L.G_MESH_HZ] = kin.mesh_hz
+    glob[L.G_OMEGA_M] = 2.0 * math.pi * kin.mesh_hz
+    glob[L.G_OMEGA_ROLLER] = operating_point.carrier_rad_s + kin.cage_rad_s
+    glob[L.G_OMEGA_IMB] = operating_point.carrier_rad_s + omega_p
+    glob[L.G_COS_ALPHA] = math.cos(g.pressure_angle_rad)
+    glob[L.G_SIN_ALPHA] = math.sin(g.pressure_angle_rad)
+    glob[L.G_R_C] = g.carrier_radius
+    glob[L.G_R_BP] = g.planet_base_radius
+    glob[L.G_TABLE_POINTS] = STIFFNESS_TABLE_POINTS
+    glob[L.G_RIPPLE_A1] = ripple.p1
+    glob[L.G_RIPPLE_PHI1] = ripple.p1_phase_rad
+    glob[L.G_RIPPLE_A3] = ripple.p3
+    glob[L.G_RIPPLE_PHI3] = ripple.p3_phase_rad
+    glob[L.G_OMEGA_P] = omega_p
 
     return System(
         gearbox=gearbox,

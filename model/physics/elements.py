@@ -1,7 +1,7 @@
 """Element laws of the joint model that depend on time only, in plain numpy.
 
 The state-dependent forces (meshes, supports, rollers, pin, fit) are in the
-compiled right-hand side :mod:`model.kernel`; this module holds the pieces
+compiled element forces :mod:`model.physics.forces`; this module holds the pieces
 that the assembly tabulates or that post-process the results: the
 time-varying mesh stiffness (Eqs. 34–35), mesh phasing, mesh damping (Eq. 36),
 and the transmission-path window (Eq. 39).

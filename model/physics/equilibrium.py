@@ -25,7 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from . import kernel as K
+from . import layout as L
 from .assembly import System
+from .compiling import kernel_sources
 
 #: Scales of the static problem: unknowns in units of 0.1 mm, forces in units of 100 kN.
 _Q_SCALE = 1.0e-4
@@ -86,7 +88,7 @@ class StaticState:
 def static_system(system: System) -> System:
     """The same system with mean mesh stiffness k̄ and mean error ē (the static problem)."""
     glob = system.glob.copy()
-    glob[K.G_STATIC] = 1.0
+    glob[L.G_STATIC] = 1.0
     return system.with_arrays(glob=glob)
 
 
@@ -94,7 +96,7 @@ def _solve(system: System, q0: np.ndarray) -> np.ndarray:
     from scipy.optimize import least_squares  # here, not at import: a cached solution needs no scipy
 
     args = system.force_args()
-    diag = np.empty(K.diag_size(system.planets))
+    diag = np.empty(L.diag_size(system.planets))
 
     def residual(x: np.ndarray) -> np.ndarray:
         return K.static_forces(x * _Q_SCALE, 0.0, *args, diag) / _F_SCALE
@@ -121,19 +123,19 @@ def _solve_static(system: System, q0: np.ndarray | None) -> StaticState:
     brg_target = static.brg
     q = np.zeros(system.n_dof) if q0 is None else np.array(q0, dtype=float)
     brg = brg_target.copy()
-    brg[:, K.B_CN] = np.minimum(brg_target[:, K.B_CN], system.gearbox.chain.fit_clearance)
+    brg[:, L.B_CN] = np.minimum(brg_target[:, L.B_CN], system.gearbox.chain.fit_clearance)
     # stage 1: roller clearance −ε_b → 0 → ε_b, every bore closed to c_0
-    eps = brg_target[:, K.B_EPS]
+    eps = brg_target[:, L.B_EPS]
     for factor in (-1.0, 0.0, 1.0):
-        brg[:, K.B_EPS] = factor * eps
+        brg[:, L.B_EPS] = factor * eps
         q = _solve(static.with_arrays(brg=brg.copy()), q)
     # stage 2: bore clearance c_0 → c_n of each loose planet
-    if np.any(brg_target[:, K.B_CN] > brg[:, K.B_CN]):
-        start = brg[:, K.B_CN].copy()
+    if np.any(brg_target[:, L.B_CN] > brg[:, L.B_CN]):
+        start = brg[:, L.B_CN].copy()
         for fraction in np.linspace(0.0, 1.0, 11)[1:]:
-            brg[:, K.B_CN] = start + fraction * (brg_target[:, K.B_CN] - start)
+            brg[:, L.B_CN] = start + fraction * (brg_target[:, L.B_CN] - start)
             q = _solve(static.with_arrays(brg=brg.copy()), q)
-    diag = np.empty(K.diag_size(system.planets))
+    diag = np.empty(L.diag_size(system.planets))
     residual = K.static_forces(
         q,
         0.0,
@@ -167,7 +169,7 @@ _code_tag: bytes | None = None
 
 
 def _code_version() -> bytes:
-    """What the bits of a solution depend on besides the arrays: this code, the kernel, the libraries."""
+    """What the bits of a solution depend on besides the arrays: this code, the kernel's modules, the libraries."""
     global _code_tag
     if _code_tag is None:
         import numba
@@ -177,7 +179,7 @@ def _code_version() -> bytes:
         from ..version import MODEL_VERSION
 
         h = hashlib.blake2b(digest_size=16)
-        for path in (Path(__file__), Path(K.__file__)):
+        for path in (Path(__file__), *kernel_sources()):
             h.update(path.read_bytes())
         # numba compiles for this CPU (vector widths, FMA), as its own cache is keyed
         h.update(

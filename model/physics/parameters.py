@@ -6,7 +6,8 @@ reference paper's Table A1 and the derived values); the preset ``paper-2mw``
 is exactly those defaults.
 
 The classes only gather and check parameters; the physics lives in
-:mod:`model.elements` and :mod:`model.kernel`.
+:mod:`model.physics.elements` and the compiled kernel (:mod:`model.physics.kernel`,
+:mod:`model.physics.forces`).
 """
 
 from __future__ import annotations

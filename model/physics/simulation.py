@@ -16,6 +16,7 @@ import numpy as np
 
 from ..version import MODEL_VERSION
 from . import kernel as K
+from . import layout as L
 from .assembly import System, assemble, check_faults
 from .elements import path_window
 from .equilibrium import StaticState, solve_static
@@ -248,8 +249,8 @@ def sensor_signal(
     """
     return _heard(
         system.gearbox.path,
-        system.brg[:, K.B_PSI0],
-        system.glob[K.G_OMEGA_C],
+        system.brg[:, L.B_PSI0],
+        system.glob[L.G_OMEGA_C],
         t_abs,
         ring_acceleration,
         ring_mesh_forces,
@@ -313,7 +314,7 @@ def sensor_from_states(system: System, static: StaticState, t_abs: np.ndarray, s
     """The sensor signal (Eq. 40) of states [q, q̇] at times ``t_abs`` [s] produced by any integrator [m/s²]."""
     n = system.planets
     ring_acc = np.empty((t_abs.size, 2))
-    diag = np.empty((t_abs.size, K.diag_size(n)))
+    diag = np.empty((t_abs.size, L.diag_size(n)))
     K.outputs_at(
         np.ascontiguousarray(t_abs, dtype=float),
         np.ascontiguousarray(states, dtype=float),
@@ -440,7 +441,7 @@ def simulate(
     n_record = int(round(duration_s * fs))
     substeps = _substeps(fs, max_step_s)
     n = system.planets
-    n_diag = K.diag_size(n)
+    n_diag = L.diag_size(n)
     args = system.kernel_args()
 
     stride = max(1, int(state_stride))

@@ -9,6 +9,7 @@ import pytest
 
 from model import Gearbox, OperatingPoint, simulate
 from model.physics import kernel as K
+from model.physics import layout as L
 from model.physics.assembly import assemble
 from model.physics.equilibrium import solve_static, static_system
 from tests.physics.bore_friction import assert_matches_report, bore_from_states, reported_at_states
@@ -17,7 +18,7 @@ from tests.physics.bore_friction import assert_matches_report, bore_from_states,
 def _static_jacobian(system, q, step=1e-9):
     """−∂Q/∂q at rest by central differences [N/m]: the tangent stiffness matrix."""
     args = system.force_args()
-    diag = np.empty(K.diag_size(system.planets))
+    diag = np.empty(L.diag_size(system.planets))
     n = q.size
     jac = np.empty((n, n))
     for j in range(n):
@@ -37,16 +38,16 @@ def conservative_system(faults=None):
     """
     system = static_system(assemble(Gearbox(), OperatingPoint(12.0, 2.0e6), faults or {}))
     glob = system.glob.copy()
-    glob[[K.G_OMEGA_C, K.G_OMEGA_ROLLER, K.G_OMEGA_IMB, K.G_OMEGA_M, K.G_MESH_HZ]] = 0.0
-    glob[K.G_LINEAR_MESH] = 1.0
+    glob[[L.G_OMEGA_C, L.G_OMEGA_ROLLER, L.G_OMEGA_IMB, L.G_OMEGA_M, L.G_MESH_HZ]] = 0.0
+    glob[L.G_LINEAR_MESH] = 1.0
     central = system.central.copy()
     central[:, 1] = 0.0
     mesh_real = system.mesh_real.copy()
-    mesh_real[:, K.M_DAMPING] = 0.0
-    mesh_real[:, K.M_E_AMP] = 0.0
+    mesh_real[:, L.M_DAMPING] = 0.0
+    mesh_real[:, L.M_E_AMP] = 0.0
     brg = system.brg.copy()
-    brg[:, [K.B_CB, K.B_CPIN, K.B_CD, K.B_GAMMA, K.B_IMB]] = 0.0
-    brg[:, K.B_EPS] = 0.0  # no roller clearance
+    brg[:, [L.B_CB, L.B_CPIN, L.B_CD, L.B_GAMMA, L.B_IMB]] = 0.0
+    brg[:, L.B_EPS] = 0.0  # no roller clearance
     return system.with_arrays(glob=glob, central=central, mesh_real=mesh_real, brg=brg)
 
 
@@ -139,7 +140,7 @@ def test_forces_are_the_gradient_of_the_potential(faults):
     names = system.dof_names()
     q0 = solve_static(system).q
     rng = np.random.default_rng(7)
-    diag = np.empty(K.diag_size(system.planets))
+    diag = np.empty(L.diag_size(system.planets))
     args = system.force_args()
     zeros = np.zeros(system.n_dof)
     for _ in range(3):
@@ -179,7 +180,7 @@ def test_undamped_system_conserves_energy(faults):
     assert vibration_energy > 0
     samples = 512
     ring_acc = np.empty((samples, 2))
-    diag = np.empty((samples, K.diag_size(system.planets)))
+    diag = np.empty((samples, L.diag_size(system.planets)))
     states = np.empty((samples, 2 * system.n_dof))
     K.integrate_rk4(y, 0.0, 5120.0, 40, samples, *system.kernel_args(), ring_acc, diag, states, 1)
     energies = np.array([_energy(system, s) for s in states] + [_energy(system, y)])
@@ -195,9 +196,9 @@ def test_damping_dissipates_energy():
     full = static_system(assemble(Gearbox(), OperatingPoint(12.0, 2.0e6), {}))
     damped = cons.with_arrays(central=full.central, mesh_real=full.mesh_real.copy())
     mesh_real = damped.mesh_real
-    mesh_real[:, K.M_E_AMP] = 0.0
+    mesh_real[:, L.M_E_AMP] = 0.0
     brg = cons.brg.copy()
-    brg[:, [K.B_CB, K.B_CPIN, K.B_CD]] = full.brg[:, [K.B_CB, K.B_CPIN, K.B_CD]]
+    brg[:, [L.B_CB, L.B_CPIN, L.B_CD]] = full.brg[:, [L.B_CB, L.B_CPIN, L.B_CD]]
     damped = damped.with_arrays(brg=brg, mesh_real=mesh_real)
     q0 = solve_static(damped).q
     y = np.concatenate([q0, np.random.default_rng(3).normal(scale=1e-3, size=damped.n_dof)])
@@ -213,7 +214,7 @@ def test_damping_dissipates_energy():
         samples,
         *damped.kernel_args(),
         np.empty((samples, 2)),
-        np.empty((samples, K.diag_size(damped.planets))),
+        np.empty((samples, L.diag_size(damped.planets))),
         states,
         1,
     )

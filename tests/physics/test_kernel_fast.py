@@ -1,9 +1,9 @@
 """The kernel's shortcuts compute what the plain formulas compute (docs/model.md §10.1).
 
-- the Hertz law d^(10/9) without exp/log (``kernel.pow_10_9``): its error bound over
+- the Hertz law d^(10/9) without exp/log (``hertz.pow_10_9``): its error bound over
   the whole range where the result is a normal float64, proven from the seed's bound
   and the iteration's error map, and checked against extended precision;
-- the time terms from rotors (``kernel.fill_time_terms``): the same angles as the
+- the time terms from rotors (``time_terms.fill_time_terms``): the same angles as the
   trigonometry of each angle;
 - the stepper (``kernel.integrate_rk4``): the same classical RK4 as a plain loop over
   ``kernel.rhs``;
@@ -22,11 +22,14 @@ import pytest
 from numba import njit
 
 from model import Gearbox, OperatingPoint
+from model.physics import hertz
 from model.physics import kernel as K
+from model.physics import layout as L
 from model.physics.assembly import assemble
 from model.physics.equilibrium import solve_static
+from model.physics.time_terms import time_terms
 
-#: The seed's documented relative error bounds (kernel._SEED_OFFSET).
+#: The seed's documented relative error bounds (hertz._SEED_OFFSET).
 SEED_LOW, SEED_HIGH = -0.032, 0.029
 #: Where d^(10/9) is a normal float64 (and the fast path claims its bound): 2^-919 ≤ d ≤ 2^921.
 LOW_EXP, HIGH_EXP = -919, 921
@@ -40,7 +43,7 @@ def _seed_error_extremes(exponents, per_binade):
     for e in exponents:
         for i in range(per_binade + 1):
             d = math.ldexp(1.0 + i / per_binade, e) if i < per_binade else math.ldexp(1.0, e + 1) * (1 - 2.0**-53)
-            z = K.hertz_seed(d)
+            z = hertz.hertz_seed(d)
             # d^(1/9) z − 1 without loss: z = 2^k y with y near 2^(−e/9)
             err = math.exp(math.log(d) / 9.0 + math.log(z)) - 1.0
             lo = min(lo, err)
@@ -51,7 +54,7 @@ def _seed_error_extremes(exponents, per_binade):
 @njit(cache=True)
 def _pow_many(d, out):
     for i in range(d.shape[0]):
-        out[i] = K.pow_10_9(d[i])
+        out[i] = hertz.pow_10_9(d[i])
 
 
 def _coefficients(terms: int) -> list[Fraction]:
@@ -89,7 +92,7 @@ def test_hertz_iteration_error_map():
     between them.
     """
     exact = _coefficients(6)
-    assert [float(x) for x in exact[1:]] == [K._C1, K._C2, K._C3, K._C4, K._C5]
+    assert [float(x) for x in exact[1:]] == [hertz._C1, hertz._C2, hertz._C3, hertz._C4, hertz._C5]
     with localcontext() as ctx:
         ctx.prec = 60
         c = [Decimal(x.numerator) / Decimal(x.denominator) for x in exact]
@@ -124,39 +127,39 @@ def test_hertz_power_against_extended_precision():
 
 
 def test_hertz_power_outside_contact():
-    d = np.array([0.0, -1e-6, -np.inf, np.nan, 2.0**-1000, 5e-324, K.HERTZ_TINY])
+    d = np.array([0.0, -1e-6, -np.inf, np.nan, 2.0**-1000, 5e-324, hertz.HERTZ_TINY])
     out = np.empty_like(d)
     _pow_many(d, out)
     np.testing.assert_array_equal(out[:6], 0.0)
-    assert out[6] == pytest.approx(K.HERTZ_TINY ** (10 / 9), rel=1e-14)
+    assert out[6] == pytest.approx(hertz.HERTZ_TINY ** (10 / 9), rel=1e-14)
 
 
 def test_other_contact_exponents_take_the_general_law():
     """A ball bearing (ν = 3/2) goes through exp/log: forces agree with k_b δ^ν summed by hand."""
     system = assemble(Gearbox.from_dict({"bearing": {"contact_exponent": 1.5}}), OperatingPoint(12.0, 2.0e6), {})
     q = np.zeros(system.n_dof)
-    p = K.CENTRAL_DOFS
-    q[p + K.PXI], q[p + K.PYI] = 8e-5, -3e-5
-    diag = np.empty(K.diag_size(system.planets))
+    p = L.CENTRAL_DOFS
+    q[p + L.PXI], q[p + L.PYI] = 8e-5, -3e-5
+    diag = np.empty(L.diag_size(system.planets))
     args = system.force_args()
     out = K.static_forces(q, 0.0, *args, diag)
-    psi0 = system.brg[0, K.B_PSI0]
+    psi0 = system.brg[0, L.B_PSI0]
     phi = psi0 + 2 * np.pi * np.arange(system.gearbox.bearing.rollers) / system.gearbox.bearing.rollers
     d = 8e-5 * np.cos(phi) - 3e-5 * np.sin(phi) - system.gearbox.bearing.radial_clearance
     f = system.gearbox.bearing.contact_stiffness * np.where(d > 0, np.abs(d) ** 1.5, 0.0)
-    pin_x = system.brg[0, K.B_KPIN] * 8e-5
+    pin_x = system.brg[0, L.B_KPIN] * 8e-5
     expected_fx = -(f * np.cos(phi)).sum() - pin_x
     assert (d > 0).sum() >= 3
-    assert out[p + K.PXI] == pytest.approx(expected_fx, rel=1e-12)
+    assert out[p + L.PXI] == pytest.approx(expected_fx, rel=1e-12)
 
 
 def _reference_time_terms(t, system):
     """The time terms of docs/model.md §10.1, each angle's trigonometry in extended precision."""
     ld = np.longdouble
     glob, brg, mesh_real = system.glob, system.brg, system.mesh_real
-    wc, wr, wi, wm, wp = (ld(glob[k]) for k in (K.G_OMEGA_C, K.G_OMEGA_ROLLER, K.G_OMEGA_IMB, K.G_OMEGA_M, K.G_OMEGA_P))
+    wc, wr, wi, wm, wp = (ld(glob[k]) for k in (L.G_OMEGA_C, L.G_OMEGA_ROLLER, L.G_OMEGA_IMB, L.G_OMEGA_M, L.G_OMEGA_P))
     t = ld(t)
-    psi0 = brg[:, K.B_PSI0].astype(ld)
+    psi0 = brg[:, L.B_PSI0].astype(ld)
     tp = {
         "cos_psi": np.cos(psi0 + wc * t),
         "sin_psi": np.sin(psi0 + wc * t),
@@ -165,14 +168,14 @@ def _reference_time_terms(t, system):
         "cos_imb": np.cos(psi0 + wi * t),
         "sin_imb": np.sin(psi0 + wi * t),
     }
-    phase = wm * t + 2 * ld(np.pi) * mesh_real[:, K.M_GAMMA].astype(ld)
-    ecc = wp * t + mesh_real[:, K.M_ECC_PHASE].astype(ld)
-    e = mesh_real[:, K.M_E_MEAN] + mesh_real[:, K.M_E_AMP] * np.sin(phase) + mesh_real[:, K.M_ECC_AMP] * np.sin(ecc)
-    edot = mesh_real[:, K.M_E_AMP] * wm * np.cos(phase) + mesh_real[:, K.M_ECC_AMP] * wp * np.cos(ecc)
+    phase = wm * t + 2 * ld(np.pi) * mesh_real[:, L.M_GAMMA].astype(ld)
+    ecc = wp * t + mesh_real[:, L.M_ECC_PHASE].astype(ld)
+    e = mesh_real[:, L.M_E_MEAN] + mesh_real[:, L.M_E_AMP] * np.sin(phase) + mesh_real[:, L.M_ECC_AMP] * np.sin(ecc)
+    edot = mesh_real[:, L.M_E_AMP] * wm * np.cos(phase) + mesh_real[:, L.M_ECC_AMP] * wp * np.cos(ecc)
     load = (
         1
-        + glob[K.G_RIPPLE_A1] * np.sin(wc * t + ld(glob[K.G_RIPPLE_PHI1]))
-        + glob[K.G_RIPPLE_A3] * np.sin(3 * wc * t + ld(glob[K.G_RIPPLE_PHI3]))
+        + glob[L.G_RIPPLE_A1] * np.sin(wc * t + ld(glob[L.G_RIPPLE_PHI1]))
+        + glob[L.G_RIPPLE_A3] * np.sin(3 * wc * t + ld(glob[L.G_RIPPLE_PHI3]))
     )
     return tp, e, edot, load
 
@@ -192,27 +195,27 @@ def test_time_terms_from_rotors_are_the_angles(t):
     system = assemble(
         box, OperatingPoint(12.0, 2.0e6), {1: 40.0}, {"p1": 0.05, "p1_phase_rad": 0.4, "p3": 0.02, "p3_phase_rad": 1.1}
     )
-    tm = np.empty((system.mesh_int.shape[0], K.TM_SIZE))
-    tp = np.empty((system.planets, K.TP_SIZE))
-    K.time_terms(t, system.glob, system.mesh_int, system.mesh_real, system.tables, system.mean_k, system.brg, tm, tp)
+    tm = np.empty((system.mesh_int.shape[0], L.TM_SIZE))
+    tp = np.empty((system.planets, L.TP_SIZE))
+    time_terms(t, system.glob, system.mesh_int, system.mesh_real, system.tables, system.mean_k, system.brg, tm, tp)
     ref_tp, e, edot, load = _reference_time_terms(t, system)
     # the argument ω t itself carries the rounding of a float64 product
-    tol = 8 * 2.0**-52 * max(1.0, float(system.glob[K.G_OMEGA_M]) * t)
+    tol = 8 * 2.0**-52 * max(1.0, float(system.glob[L.G_OMEGA_M]) * t)
     for col, key in (
-        (K.P_COS_PSI, "cos_psi"),
-        (K.P_SIN_PSI, "sin_psi"),
-        (K.P_COS_ROLLER, "cos_roller"),
-        (K.P_SIN_ROLLER, "sin_roller"),
-        (K.P_COS_IMB, "cos_imb"),
-        (K.P_SIN_IMB, "sin_imb"),
+        (L.P_COS_PSI, "cos_psi"),
+        (L.P_SIN_PSI, "sin_psi"),
+        (L.P_COS_ROLLER, "cos_roller"),
+        (L.P_SIN_ROLLER, "sin_roller"),
+        (L.P_COS_IMB, "cos_imb"),
+        (L.P_SIN_IMB, "sin_imb"),
     ):
         np.testing.assert_allclose(tp[:, col], ref_tp[key].astype(float), rtol=0, atol=tol, err_msg=key)
-    scale = np.abs(system.mesh_real[:, K.M_E_AMP]).max() + np.abs(system.mesh_real[:, K.M_ECC_AMP]).max()
-    np.testing.assert_allclose(tm[:, K.T_E], e.astype(float), rtol=0, atol=tol * scale)
+    scale = np.abs(system.mesh_real[:, L.M_E_AMP]).max() + np.abs(system.mesh_real[:, L.M_ECC_AMP]).max()
+    np.testing.assert_allclose(tm[:, L.T_E], e.astype(float), rtol=0, atol=tol * scale)
     np.testing.assert_allclose(
-        tm[:, K.T_EDOT], edot.astype(float), rtol=0, atol=tol * scale * float(system.glob[K.G_OMEGA_M])
+        tm[:, L.T_EDOT], edot.astype(float), rtol=0, atol=tol * scale * float(system.glob[L.G_OMEGA_M])
     )
-    np.testing.assert_allclose(tp[:, K.P_LOAD], float(load), rtol=0, atol=tol)
+    np.testing.assert_allclose(tp[:, L.P_LOAD], float(load), rtol=0, atol=tol)
 
 
 @pytest.mark.parametrize("faults", [{}, {1: 40.0}])
@@ -229,7 +232,7 @@ def test_stepper_is_plain_rk4_on_rhs(faults):
     args = system.kernel_args()
     n = system.n_dof
     acc = np.empty((samples, 2))
-    diag = np.empty((samples, K.diag_size(system.planets)))
+    diag = np.empty((samples, L.diag_size(system.planets)))
     states = np.empty((samples, 2 * n))
     y = y0.copy()
     K.integrate_rk4(y, 0.3, fs, substeps, samples, *args, acc, diag, states, 1)
@@ -240,7 +243,7 @@ def test_stepper_is_plain_rk4_on_rhs(faults):
         t = 0.3 + step * h
         k1 = K.rhs(t, yr, *args)
         if step % substeps == 0:
-            ref_acc[step // substeps] = k1[n + K.XR], k1[n + K.YR]
+            ref_acc[step // substeps] = k1[n + L.XR], k1[n + L.YR]
         k2 = K.rhs(t + 0.5 * h, yr + 0.5 * h * k1, *args)
         k3 = K.rhs(t + 0.5 * h, yr + 0.5 * h * k2, *args)
         k4 = K.rhs(0.3 + (step + 1) * h, yr + h * k3, *args)

@@ -18,9 +18,11 @@ import pytest
 from model import CentralMember, Gearbox, ManufacturingErrors, OperatingPoint, TorqueRipple, simulate
 from model.diagnosis.templates import bank_key, gearbox_hash
 from model.physics import kernel as K
+from model.physics import layout as L
 from model.physics.assembly import assemble
 from model.physics.equilibrium import solve_static
 from model.physics.parameters import ParameterError, resolve_torque_ripple
+from model.physics.time_terms import time_terms
 from tests.physics.test_energy import _energy, conservative_system
 from tests.support.golden import CASES, MESH_FORCE_STRIDE, simulate_case
 from tests.support.golden import DURATION_S as GOLDEN_DURATION_S
@@ -207,18 +209,18 @@ def _pin_error_conservative_system():
     base = conservative_system()
     other = assemble(Gearbox(errors=errors), OP, {})
     return base.with_arrays(
-        brg=np.where(np.isin(np.arange(K.BRG_SIZE), [K.B_PIN_ER, K.B_PIN_ET])[None, :], other.brg, base.brg),
-        mesh_real=np.where(np.arange(K.MESH_REAL_SIZE)[None, :] == K.M_E_MEAN, other.mesh_real, base.mesh_real),
+        brg=np.where(np.isin(np.arange(L.BRG_SIZE), [L.B_PIN_ER, L.B_PIN_ET])[None, :], other.brg, base.brg),
+        mesh_real=np.where(np.arange(L.MESH_REAL_SIZE)[None, :] == L.M_E_MEAN, other.mesh_real, base.mesh_real),
     )
 
 
 def test_pin_error_forces_are_the_gradient_of_the_potential():
     """Q = −∂V/∂q with the pin offsets of Eq. (100) and the offsets Δē of Eq. (102) in place."""
     system = _pin_error_conservative_system()
-    assert np.any(system.brg[:, K.B_PIN_ET] != 0) and np.any(system.mesh_real[:, K.M_E_MEAN] != 0)
+    assert np.any(system.brg[:, L.B_PIN_ET] != 0) and np.any(system.mesh_real[:, L.M_E_MEAN] != 0)
     q0 = solve_static(system).q
     rng = np.random.default_rng(11)
-    diag = np.empty(K.diag_size(system.planets))
+    diag = np.empty(L.diag_size(system.planets))
     args = system.force_args()
     zeros = np.zeros(system.n_dof)
     q = q0 + rng.normal(scale=2e-5, size=q0.size)
@@ -251,7 +253,7 @@ def test_undamped_system_with_pin_errors_conserves_energy():
         samples,
         *system.kernel_args(),
         np.empty((samples, 2)),
-        np.empty((samples, K.diag_size(system.planets))),
+        np.empty((samples, L.diag_size(system.planets))),
         states,
         1,
     )
@@ -267,19 +269,17 @@ def test_rotating_pin_offset_velocity_is_its_time_derivative():
     n_planets, n_mesh = system.planets, system.mesh_int.shape[0]
 
     def terms(t):
-        tm, tp = np.empty((n_mesh, K.TM_SIZE)), np.empty((n_planets, K.TP_SIZE))
-        K.time_terms(
-            t, system.glob, system.mesh_int, system.mesh_real, system.tables, system.mean_k, system.brg, tm, tp
-        )
+        tm, tp = np.empty((n_mesh, L.TM_SIZE)), np.empty((n_planets, L.TP_SIZE))
+        time_terms(t, system.glob, system.mesh_int, system.mesh_real, system.tables, system.mean_k, system.brg, tm, tp)
         return tp
 
     h = 1e-3
     for t in (0.0, 1.3, 4.1):
         tp, before, after = terms(t), terms(t - h), terms(t + h)
-        velocity = (after[:, [K.P_PIN_X, K.P_PIN_Y]] - before[:, [K.P_PIN_X, K.P_PIN_Y]]) / (2 * h)
+        velocity = (after[:, [L.P_PIN_X, L.P_PIN_Y]] - before[:, [L.P_PIN_X, L.P_PIN_Y]]) / (2 * h)
         # central difference of a rotation at ω_c h = 1.3e-3 rad: relative error (ω_c h)²/6 ≈ 3e-7
-        np.testing.assert_allclose(tp[:, [K.P_PIN_VX, K.P_PIN_VY]], velocity, rtol=1e-6, atol=1e-15)
-        assert np.abs(tp[:, K.P_PIN_VX]).max() > 0
+        np.testing.assert_allclose(tp[:, [L.P_PIN_VX, L.P_PIN_VY]], velocity, rtol=1e-6, atol=1e-15)
+        assert np.abs(tp[:, L.P_PIN_VX]).max() > 0
 
 
 def test_pin_error_moves_the_pin_in_the_kernel_as_in_eq_60():
@@ -291,7 +291,7 @@ def test_pin_error_moves_the_pin_in_the_kernel_as_in_eq_60():
     q = np.random.default_rng(2).normal(scale=1e-5, size=ideal.n_dof)
     out = {}
     for name, system in (("ideal", ideal), ("errors", errors)):
-        diag = np.empty(K.diag_size(3))
+        diag = np.empty(L.diag_size(3))
         K.static_forces(
             q,
             2.0,
@@ -429,16 +429,14 @@ def test_planet_eccentricity_is_a_transmission_error_at_the_planet_spin():
     ideal = assemble(Gearbox(), OP, {})
     np.testing.assert_allclose(solve_static(system).mesh_forces, solve_static(ideal).mesh_forces, rtol=1e-12)
     omega_p = -2 * math.pi * 17.2 / 33
-    assert system.glob[K.G_OMEGA_P] == pytest.approx(omega_p, rel=1e-12)
-    tm = np.empty((6, K.TM_SIZE))
-    tm0 = np.empty((6, K.TM_SIZE))
-    tp = np.empty((3, K.TP_SIZE))
+    assert system.glob[L.G_OMEGA_P] == pytest.approx(omega_p, rel=1e-12)
+    tm = np.empty((6, L.TM_SIZE))
+    tm0 = np.empty((6, L.TM_SIZE))
+    tp = np.empty((3, L.TP_SIZE))
     for t in (0.0, 0.77):
-        K.time_terms(
-            t, system.glob, system.mesh_int, system.mesh_real, system.tables, system.mean_k, system.brg, tm, tp
-        )
-        K.time_terms(t, ideal.glob, ideal.mesh_int, ideal.mesh_real, ideal.tables, ideal.mean_k, ideal.brg, tm0, tp)
-        extra = tm[:, K.T_E] - tm0[:, K.T_E]
+        time_terms(t, system.glob, system.mesh_int, system.mesh_real, system.tables, system.mean_k, system.brg, tm, tp)
+        time_terms(t, ideal.glob, ideal.mesh_int, ideal.mesh_real, ideal.tables, ideal.mean_k, ideal.brg, tm0, tp)
+        extra = tm[:, L.T_E] - tm0[:, L.T_E]
         assert extra[0] == pytest.approx(5e-5 * math.sin(omega_p * t + 0.3 + ALPHA), abs=1e-15)  # sun mesh
         assert extra[3] == pytest.approx(5e-5 * math.sin(omega_p * t + 0.3 - ALPHA), abs=1e-15)  # ring mesh
         np.testing.assert_array_equal(extra[[1, 2, 4, 5]], 0.0)

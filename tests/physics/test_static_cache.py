@@ -9,6 +9,7 @@ import pytest
 from model import Gearbox, OperatingPoint
 from model.physics import equilibrium as E
 from model.physics import kernel as K
+from model.physics import layout as L
 from model.physics.assembly import assemble
 
 FIELDS = ("q", "mesh_forces", "chain_forces", "planet_to_pin")
@@ -98,7 +99,7 @@ def test_jacobian_is_scipys_two_point_rule():
 
     system = E.static_system(assemble(Gearbox(), OperatingPoint(12.0, 2.0e6), {1: 40.0}))
     args = system.force_args()
-    diag = np.empty(K.diag_size(system.planets))
+    diag = np.empty(L.diag_size(system.planets))
     x = E.solve_static(system, cache=False).q / E._Q_SCALE
     x = x + np.random.default_rng(3).normal(scale=0.05, size=x.size)
 

@@ -56,11 +56,11 @@ def features_of(result) -> Features:
     fa, amp = amplitude_spectrum(x, fs)
     k_max = int(2000.0 / f_c)
     # total friction power −G_T Δv = (power into the vibration) − G_T R_o Ω_slip
-    from model.physics import kernel as K
+    from model.physics import layout as L
     from model.physics.assembly import assemble
 
     system = assemble(result.gearbox, result.operating_point, result.faults)
-    creep = system.brg[:, K.B_RO] * system.brg[:, K.B_SLIP]
+    creep = system.brg[:, L.B_RO] * system.brg[:, L.B_SLIP]
     total_power = result.friction_power - result.bore_friction_force * creep[None, :]
     return Features(
         degree=float(result.faults.get(1, 0.0)),
