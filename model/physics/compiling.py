@@ -1,14 +1,23 @@
-"""What the compiled modules of the kernel share: numba's fast-math flags, and the list of their sources.
+"""What the compiled modules of the kernel share: numba's fast-math flags, their sources, and one cache stamp.
 
 The kernel is one compiled unit spread over several modules (:data:`KERNEL_MODULES`): the entry points of
 :mod:`model.physics.kernel` inline the element forces of :mod:`model.physics.forces`, the time terms of
 :mod:`model.physics.time_terms` and the Hertz law of :mod:`model.physics.hertz`, and read the indices of
-:mod:`model.physics.layout` as constants.
+:mod:`model.physics.layout` as constants. Numba's on-disk cache (``cache=True``) notices an edit of the file
+that holds a compiled function, not of the files whose functions it inlines or whose constants it reads
+(numba's "Cache invalidation" limitation), so an edit of ``forces.py`` alone would leave the machine code of
+``kernel.py``'s entry points as it was. :func:`share_cache_stamp` keys the cache of every compiled function
+of these modules to all their sources at once: an edit of any of them compiles the whole kernel again, as
+when it was one file.
 """
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
+from typing import Any
+
+from numba.core.dispatcher import Dispatcher
 
 #: LLVM fast-math flags for the force loop: contraction to FMA and reassociation
 #: (results move by ~1e-13 relative); not nnan/ninf, so a NaN stays a NaN.
@@ -22,3 +31,33 @@ def kernel_sources() -> tuple[Path, ...]:
     """The source files of :data:`KERNEL_MODULES`: what the kernel's machine code is compiled from."""
     folder = Path(__file__).resolve().parent
     return tuple(folder / f"{name}.py" for name in KERNEL_MODULES)
+
+
+def _sources_digest() -> bytes:
+    h = hashlib.sha256()
+    for path in kernel_sources():
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.digest()
+
+
+#: The freshness stamp of the kernel's cached machine code: a hash of all of :func:`kernel_sources`.
+CACHE_STAMP = _sources_digest()
+
+
+def share_cache_stamp(namespace: dict[str, Any]) -> list[str]:
+    """Key numba's cache of the compiled functions defined in a kernel module (its ``globals()``) to
+    :data:`CACHE_STAMP` instead of to that module's own source; the names of the functions so keyed.
+
+    Numba compares the stamp it kept beside a function's cached machine code with the one its cache
+    holds (``IndexDataCacheFile._source_stamp``, set when the function is decorated, read at its first
+    call): a different one recompiles. That attribute is numba's own; were it gone, the cache would
+    notice edits of each function's own file only, and ``tests/physics/test_kernel_cache.py`` fails.
+    """
+    keyed = []
+    for name, value in namespace.items():
+        if isinstance(value, Dispatcher) and value.py_func.__module__ == namespace["__name__"]:
+            index = getattr(getattr(value, "_cache", None), "_cache_file", None)
+            if index is not None and hasattr(index, "_source_stamp"):
+                index._source_stamp = CACHE_STAMP
+                keyed.append(name)
+    return keyed

@@ -13,7 +13,7 @@ import math
 
 from numba import njit
 
-from .compiling import FASTMATH
+from .compiling import FASTMATH, share_cache_stamp
 from .hertz import LINE_CONTACT_EXPONENT, pow_10_9
 from .layout import (
     B_CB,
@@ -312,3 +312,7 @@ def potential_energy(q, glob, central, load, mesh_int, mesh_real, brg, roller_cs
         if r > brg[n, B_CN]:
             energy += 0.5 * brg[n, B_KR] * (r - brg[n, B_CN]) ** 2
     return energy
+
+
+# numba's cache of the functions above follows the sources of every kernel module, not this one's alone
+share_cache_stamp(globals())

@@ -12,6 +12,8 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
+from .compiling import share_cache_stamp
+
 
 # ---- the Hertz law without exp/log: d^(10/9) = d · d^(1/9), d^(1/9) = d · z^8 with z = d^(-1/9)
 @intrinsic
@@ -79,3 +81,7 @@ def pow_10_9(d):
     z2 = z * z
     z4 = z2 * z2
     return x * (x * (z4 * z4)) if ok else 0.0
+
+
+# numba's cache of the functions above follows the sources of every kernel module, not this one's alone
+share_cache_stamp(globals())

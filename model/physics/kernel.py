@@ -18,7 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .compiling import FASTMATH
+from .compiling import FASTMATH, share_cache_stamp
 from .forces import forces, potential_energy
 from .layout import DIAG_PER_PLANET, TM_SIZE, TP_SIZE, XR, YR
 from .time_terms import ROTOR_SIZE, fill_time_terms, phase_constants, rotate, rotors_at, time_terms
@@ -359,3 +359,7 @@ def outputs_at(
         for d in range(diag.shape[0]):
             out_diag[i, d] = diag[d]
     return 0
+
+
+# numba's cache of the functions above follows the sources of every kernel module, not this one's alone
+share_cache_stamp(globals())

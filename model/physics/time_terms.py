@@ -14,6 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .compiling import share_cache_stamp
 from .layout import (
     B_PIN_ER,
     B_PIN_ET,
@@ -209,3 +210,7 @@ def time_terms(t, glob, mesh_int, mesh_real, tables, mean_k, brg, tm, tp):
     rotors_at(t, glob, rot)
     ph = phase_constants(glob, mesh_real, brg)
     return fill_time_terms(t, rot, ph, glob, mesh_int, mesh_real, tables, mean_k, brg, tm, tp)
+
+
+# numba's cache of the functions above follows the sources of every kernel module, not this one's alone
+share_cache_stamp(globals())
