@@ -1,12 +1,11 @@
-"""The public simulation chain: parameters → assembly → static equilibrium → integration → sensor signal."""
+"""The public simulation chain: parameters → assembly → static equilibrium → integration → sensor signal.
+
+The integration runs serially or as time-parallel segments (:mod:`model.physics.segments`).
+"""
 
 from __future__ import annotations
 
-import itertools
 import math
-import mmap
-import os
-import signal
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -29,6 +28,7 @@ from .parameters import (
     resolve_gearbox,
     resolve_torque_ripple,
 )
+from .segments import SEGMENT_RUN_IN_S, Segment, plan_segments, run_segments, shared_empty, usable_processes
 
 #: Largest integration step [s]: 3 RK4 steps per 1/5120 s sample, which passes
 #: V8 (docs/model.md §9: the stiffest eigenvalue is about 2.5e4 1/s).
@@ -39,12 +39,6 @@ DEFAULT_SETTLE_S = 1.0
 #: kept, 0.2 MB with keep=("sensor",); see docs/benchmarks.md).
 MAX_DURATION_S = 600.0
 _CHUNK_SAMPLES = 1024
-#: Run-in of each time-parallel segment after the first [s] (``simulate(processes=...)``): simulated from the
-#: static state and discarded like the settling time, long enough that the segment has forgotten where it
-#: started. The transient from the static state decays to 1.5e-4 (relative L2 of a 30 s record spliced at
-#: 15 s) after 1 s and to 4e-7 after 2 s (12 rpm, 40 % loose; healthy 4.9e-7, 90 % 6.9e-7), so 2 s puts the
-#: splice 600 times below the integration error (3.2e-4, V8).
-SEGMENT_RUN_IN_S = 2.0
 #: What a record can keep besides its sensor signal (``simulate(keep=...)``); by default all of it.
 #: ``bore_forces`` is G_N and G_T together, ``states`` the full states every ``state_stride`` samples.
 RECORD_PARTS = (
@@ -404,9 +398,9 @@ def simulate(
         Integrate the record as this many time-parallel segments, each but the first in a forked
         child process (POSIX only; at most the usable cores). The system is damped and forced, so it
         forgets its initial state: a later segment starts from the static state
-        :data:`SEGMENT_RUN_IN_S` before its first sample, like the settling time, and differs from
-        the serial run by the transient left after that run-in (relative L2 below 1e-6 of the
-        record, docs/model.md §10.5). The first segment is the serial run's, bit for bit. One (the
+        :data:`model.physics.segments.SEGMENT_RUN_IN_S` before its first sample, like the settling
+        time, and differs from the serial run by the transient left after that run-in (relative L2
+        below 1e-6 of the record, docs/model.md §10.5). The first segment is the serial run's, bit for bit. One (the
         default) integrates serially; a service worker, one of several on the cores, keeps that.
 
     Returns
@@ -446,8 +440,8 @@ def simulate(
 
     stride = max(1, int(state_stride))
     everything = kept == RECORD_PARTS
-    plan = _segments(n_settle, n_record, int(round(SEGMENT_RUN_IN_S * fs)), stride, _usable_processes(processes))
-    alloc = _shared_empty if len(plan) > 1 else np.empty
+    plan = plan_segments(n_settle, n_record, int(round(SEGMENT_RUN_IN_S * fs)), stride, usable_processes(processes))
+    alloc = shared_empty if len(plan) > 1 else np.empty
     ring_acc = alloc((n_record, 2))
     # the full diagnostics when everything is kept (diag is None exactly when not everything)
     diag: np.ndarray | None
@@ -464,7 +458,7 @@ def simulate(
     states = alloc(((n_record + stride - 1) // stride, 2 * system.n_dof)) if "states" in kept else None
     t_start = n_settle / fs
 
-    def record(segment: _Segment, report: Callable[[float], None] | None) -> None:
+    def record(segment: Segment, report: Callable[[float], None] | None) -> None:
         """Integrate one segment: its run-in from the static state (simulated, discarded), then its rows."""
         y = np.concatenate([static.q, np.zeros(system.n_dof)])
         scratch_acc = np.empty((_CHUNK_SAMPLES, 2))
@@ -507,26 +501,15 @@ def simulate(
             if report is not None:
                 report(done + i - segment.first)
 
-    first, *others = plan
-    if others:
+    first = plan[0]
+    if len(plan) > 1:
         # load the compiled integrator (numba's cache) before the fork, so that the children inherit it instead of
         # each loading it again: zero samples, no state changed
         probe = np.concatenate([static.q, np.zeros(system.n_dof)])
         scratch = (np.empty((0, 2)), np.empty((0, n_diag)), np.empty((0, 2 * system.n_dof)))
         K.integrate_rk4(probe, 0.0, fs, substeps, 0, *args, *scratch, 1)
-    children = [_fork(record, segment) for segment in others]
     total = first.run_in + first.last - first.first
-    try:
-        record(first, (lambda k: progress(k / total)) if progress is not None else None)
-    except BaseException:
-        for pid in children:
-            if pid > 0:
-                os.kill(pid, signal.SIGKILL)
-                os.waitpid(pid, 0)
-        raise
-    for segment, pid in zip(others, children, strict=True):
-        if not _joined(pid):
-            record(segment, None)  # the child failed (or could not start): this process does its part
+    run_segments(record, plan, (lambda k: progress(k / total)) if progress is not None else None)
     timings["integrate"] = time.perf_counter() - mark
     mark = time.perf_counter()
 
@@ -572,69 +555,6 @@ def simulate(
         kept=kept,
         timings_s=timings,
     )
-
-
-@dataclass(frozen=True)
-class _Segment:
-    """Record rows [first, last) of a time-parallel segment, after ``run_in`` samples from the static state."""
-
-    first: int
-    last: int
-    run_in: int
-
-
-def _usable_processes(processes: int) -> int:
-    """``processes``, capped at the cores this process may run on; 1 where there is no fork."""
-    if processes <= 1 or not hasattr(os, "fork"):
-        return 1
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return max(1, min(int(processes), cores))
-
-
-def _segments(n_settle: int, n_record: int, n_run_in: int, stride: int, processes: int) -> list[_Segment]:
-    """The record split into ``processes`` segments of equal work (run-in plus rows), at multiples of ``stride``.
-
-    The first segment starts after the settling time, the others after their run-in; fewer segments when
-    a segment would record fewer rows than its run-in (the split would not pay).
-    """
-    for count in range(processes, 1, -1):
-        share = (n_settle + (count - 1) * n_run_in + n_record) / count  # samples integrated per segment
-        rows = [share - n_settle] + [share - n_run_in] * (count - 1)
-        bounds = [0] + [int(round(sum(rows[:k]) / stride)) * stride for k in range(1, count)] + [n_record]
-        spans = list(itertools.pairwise(bounds))
-        if spans[0][1] > 0 and all(last - first >= n_run_in for first, last in spans[1:]):
-            return [_Segment(first, last, n_settle if k == 0 else n_run_in) for k, (first, last) in enumerate(spans)]
-    return [_Segment(0, n_record, n_settle)]
-
-
-def _shared_empty(shape: tuple) -> np.ndarray:
-    """An uninitialised float64 array in anonymous shared memory: what a forked child writes, the parent reads."""
-    count = int(np.prod(shape))
-    return np.frombuffer(mmap.mmap(-1, max(8, 8 * count)), dtype=np.float64, count=count).reshape(shape)
-
-
-def _fork(work: Callable[[_Segment, None], None], segment: _Segment) -> int:
-    """Run ``work(segment, None)`` in a forked child; its pid, or −1 when no child could start."""
-    try:
-        pid = os.fork()
-    except OSError:
-        return -1
-    if pid == 0:  # the child: its arrays are shared, its exit code says whether it finished
-        code = 1
-        try:
-            work(segment, None)
-            code = 0
-        finally:
-            os._exit(code)
-    return pid
-
-
-def _joined(pid: int) -> bool:
-    """Wait for a child of :func:`_fork`; whether it did its segment."""
-    if pid < 0:
-        return False
-    _, status = os.waitpid(pid, 0)
-    return os.waitstatus_to_exitcode(status) == 0
 
 
 def _check_keep(keep: Iterable[str] | None) -> tuple:

@@ -85,19 +85,19 @@ def test_psd_is_scipys_welch_and_keeps_parseval(two_loose):
 
 
 def test_segments_balance_the_work_at_multiples_of_the_stride():
-    from model.physics.simulation import _Segment, _segments
+    from model.physics.segments import Segment, plan_segments
 
     settle, run_in, stride = 5120, 10240, 256
-    two = _segments(settle, 153600, run_in, stride, 2)
+    two = plan_segments(settle, 153600, run_in, stride, 2)
     assert [(s.first, s.last, s.run_in) for s in two] == [(0, 79360, settle), (79360, 153600, run_in)]
     work = [s.run_in + s.last - s.first for s in two]
     assert abs(work[0] - work[1]) <= stride  # equal work, to the stride the boundary is rounded to
-    four = _segments(settle, 153600, run_in, stride, 4)
+    four = plan_segments(settle, 153600, run_in, stride, 4)
     assert len(four) == 4 and four[-1].last == 153600
     assert all(a.last == b.first and b.first % stride == 0 for a, b in zip(four, four[1:], strict=False))
     # a record too short for a later segment to record as much as its run-in is not split
-    assert _segments(settle, 10240, run_in, stride, 2) == [_Segment(0, 10240, settle)]
-    assert _segments(settle, 153600, run_in, stride, 1) == [_Segment(0, 153600, settle)]
+    assert plan_segments(settle, 10240, run_in, stride, 2) == [Segment(0, 10240, settle)]
+    assert plan_segments(settle, 153600, run_in, stride, 1) == [Segment(0, 153600, settle)]
 
 
 @pytest.fixture(scope="module")
@@ -108,12 +108,12 @@ def split_record():
 
 
 def test_time_parallel_segments_match_the_serial_record(split_record):
-    from model.physics.simulation import SEGMENT_RUN_IN_S, _segments
+    from model.physics.segments import SEGMENT_RUN_IN_S, plan_segments
 
     serial, split, _ = split_record
     if not hasattr(__import__("os"), "fork"):
         pytest.skip("no fork here")
-    first, second = _segments(5120, serial.time_s.size, int(SEGMENT_RUN_IN_S * 5120), 64, 2)
+    first, second = plan_segments(5120, serial.time_s.size, int(SEGMENT_RUN_IN_S * 5120), 64, 2)
     k = second.first
     # the first segment is the serial run itself; the second started from the static state 2 s before its rows
     assert np.array_equal(split.sensor_acceleration[:k], serial.sensor_acceleration[:k])
