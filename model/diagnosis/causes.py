@@ -693,6 +693,12 @@ class CausePosterior:
         return total
 
 
+def weighted_median(grid: np.ndarray, weights: np.ndarray) -> float:
+    """The median of a posterior on a grid: the first grid point at which the cumulative weight reaches half."""
+    cdf = np.cumsum(weights) / max(np.sum(weights), 1e-300)
+    return float(grid[min(int(np.searchsorted(cdf, 0.5)), grid.size - 1)])
+
+
 def _logsumexp(values: np.ndarray, axis: Any = None) -> np.ndarray:
     return special.logsumexp(values, axis=axis)
 

@@ -42,9 +42,10 @@ from .causes import (
     posterior,
     spread_degree,
     templates_of,
+    weighted_median,
 )
-from .planets import locate_loose_planet
-from .templates import TEMPLATE_PLANET, TemplateBank
+from .planets import locate
+from .templates import TemplateBank
 
 INTERVAL_PROBABILITY = 0.90
 #: The method, as the answer names it.
@@ -163,11 +164,6 @@ def _mean(grid: np.ndarray, weights: np.ndarray) -> float:
     return float(np.sum(grid * weights) / max(np.sum(weights), 1e-300))
 
 
-def _median(grid: np.ndarray, weights: np.ndarray) -> float:
-    cdf = np.cumsum(weights) / max(np.sum(weights), 1e-300)
-    return float(grid[min(int(np.searchsorted(cdf, 0.5)), grid.size - 1)])
-
-
 def k_gamma_range(asymmetry: float, planets: int) -> tuple[float, float]:
     """The load-sharing factors K_γ (Eq. 105) a load asymmetry |S| (Eq. 106) allows: from the pattern that
     spreads it most evenly (one planet light: K_γ − 1 = |S|/N) to one planet heavy (K_γ − 1 = 2|S|/N)."""
@@ -202,7 +198,7 @@ def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: flo
         parameter: dict[str, Any] = {}
         if name == "load_sharing" and fam.weights is not None:
             assert fam.parameter is not None  # posterior() sets a family's parameter grid with its weights
-            s_median = _median(fam.parameter, fam.weights)
+            s_median = weighted_median(fam.parameter, fam.weights)
             lo, hi = highest_density_interval(fam.parameter, fam.weights / fam.weights.sum(), INTERVAL_PROBABILITY)
             parameter = {
                 "load_asymmetry": s_median,
@@ -212,7 +208,7 @@ def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: flo
             }
         elif name == "torque_ripple" and fam.weights is not None:
             assert fam.parameter is not None  # posterior() sets a family's parameter grid with its weights
-            a_median = _median(fam.parameter, fam.weights)
+            a_median = weighted_median(fam.parameter, fam.weights)
             lo, hi = highest_density_interval(fam.parameter, fam.weights / fam.weights.sum(), INTERVAL_PROBABILITY)
             parameter = {"ripple_1p_percent": 100 * a_median, "interval_percent": [100 * lo, 100 * hi]}
         out.append({"cause": name, "probability": fam.probability, "parameter": parameter})
@@ -231,7 +227,7 @@ def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: flo
             "loose_planets_probability": {k: v / p_loose if p_loose > 0 else 0.0 for k, v in counts.items()},
         }
         if weights.sum() > 0:
-            degree = _median(grid, weights)
+            degree = weighted_median(grid, weights)
             lo, hi = highest_density_interval(grid, weights / weights.sum(), INTERVAL_PROBABILITY)
             beyond = lost_contact_from is not None and post.lost_contact_probability(lost_contact_from) >= 0.5 * p_loose
             parameter.update(
@@ -328,7 +324,7 @@ def estimate_severity(
     # (``unexplained``) is a statement about the model, reported in the quality and the causes, never a fault
     grid = post.degree_grid
     mix = post.modelled_degree_posterior if post.modelled_degree_posterior is not None else post.degree_posterior
-    median = _median(grid, mix)
+    median = weighted_median(grid, mix)
     lo, hi = highest_density_interval(grid, mix, INTERVAL_PROBABILITY)
     lost_contact_from = plateau_start(primary)
     # beyond loss of contact: more probably than not, the record shows a ring that has lost its bore (the
@@ -548,7 +544,7 @@ def compare_with_baseline(
     posts = [posterior(c, templates, priors=CHANGE_PRIOR, relative_bands=True) for c in changes]
     post, turns = _over_turns(posts, CHANGE_PRIOR)
     grid, mix = post.degree_grid, post.degree_posterior
-    median = _median(grid, mix)
+    median = weighted_median(grid, mix)
     lo, hi = highest_density_interval(grid, mix, INTERVAL_PROBABILITY)
     if lost_contact_from is not None and median >= lost_contact_from:
         hi = 100.0
@@ -581,40 +577,3 @@ def compare_with_baseline(
         _posterior=mix,
     )
     return out
-
-
-def locate(analysis: Analysis, bank: TemplateBank, post: CausePosterior, state: str) -> dict[str, Any]:
-    """Which planet(s) stand out, and so would be the loose ones: only with a keyphasor (the record's
-    ``angle_profile``), and only when some planet stands out.
-
-    The record's angle profile is compared with the nearest one-planet and two-planet looseness templates
-    turned to each planet in turn (planet-separated synchronous averaging: the envelope averaged over the
-    carrier angle that the keyphasor gives). A planet carrying less than its share for another reason
-    (a pin error) stands out the same way; the causes say which reading is the more probable.
-    """
-    profile = analysis.features.get("angle_profile")
-    if profile is None:
-        return {
-            "planets": None,
-            "observable": False,
-            "reason": "one ring sensor at constant speed without a keyphasor cannot tell which planet is loose",
-        }
-    if post.probability("healthy") >= 0.5 or post.probability("looseness_all") >= 0.5:
-        return {"planets": None, "observable": True, "reason": "no planet stands out to locate"}
-    n = bank.gearbox.gears.planets
-    two = post.probability("looseness_2") > post.probability("looseness_1")
-    members = bank.member("looseness", 2 if two and n > 2 else 1)
-    eta = bank.nominal_eta
-    degree = _median(post.degree_grid[1:], post.degree_posterior[1:])
-    nearest = min(members, key=lambda m: abs(m["degree"] - degree))
-    template = np.asarray(nearest["by_eta"][eta]["angle_profile"])
-    found = locate_loose_planet(np.asarray(profile), template, n)
-    first = found["planet"]
-    planets = sorted(((first - 1 + p - 1) % n) + 1 for p in nearest["planets"])
-    return {
-        "planets": planets,
-        "observable": True,
-        "correlation": found["correlation"],
-        "margin": found["margin"],
-        "reference": f"a tacho pulse marks planet {TEMPLATE_PLANET} passing the sensor",
-    }
