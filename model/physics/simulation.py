@@ -50,7 +50,7 @@ RECORD_PARTS = (
     "bore_forces",
     "states",
 )
-#: The diagnostics columns of each part for N planets (layout of kernel.diag_size).
+#: The diagnostics columns of each part for N planets (the diag blocks of model.physics.layout).
 _PART_COLUMNS = {
     "mesh_forces": lambda n: (0, 2 * n),
     "chain_forces": lambda n: (2 * n, 4 * n),
@@ -571,7 +571,8 @@ def _check_keep(keep: Iterable[str] | None) -> tuple:
 
 
 def _keep_columns(columns: dict, diag: np.ndarray, n: int, i: int) -> None:
-    """Copy the kept columns of a chunk of diagnostics (layout of kernel.diag_size) to rows i.. of ``columns``."""
+    """Copy the kept columns of a chunk of diagnostics (the diag blocks of :mod:`model.physics.layout`) to rows
+    i.. of ``columns``."""
     rows = slice(i, i + diag.shape[0])
     for part, target in columns.items():
         a, b = _PART_COLUMNS[part](n)
