@@ -297,14 +297,17 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
 FOLLOW_IDLE_S = 15.0
 
 
-def _follow(sessions: Any, job_ids: list[str], what: str, poll_s: float = 5.0, idle_s: float = FOLLOW_IDLE_S) -> int:
+def _follow(sessions: Any, job_ids: list[str], what: str, poll_s: float = 5.0, idle_s: float | None = None) -> int:
     """Follow ``job_ids`` until each has ended, with a progress bar of the ended ones on stderr (its counts of
     done, running, queued and failed beside it), then one summary line; 0 when all are done, 1 when some
     failed, 3 (at once, after ``idle_s``) when none has started and no service or worker serves the database:
-    waiting would be for ever."""
+    waiting would be for ever. ``idle_s`` defaults to :data:`FOLLOW_IDLE_S` [s]."""
     import time
 
     from tqdm import tqdm
+
+    if idle_s is None:
+        idle_s = FOLLOW_IDLE_S
 
     from app.jobs.fleet import job_progress, working_nodes
 

@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from typing import Any
 
 import pytest
 
 from app.jobs.fleet import envelope_points, parse_curve, queue_envelope
-from tests.support import PROJECT_ROOT
 
 
 def test_parse_curve_and_its_refusals():
@@ -60,18 +57,30 @@ def test_queue_envelope_queues_each_bank_once(tmp_path):
     engine.dispose()
 
 
-def test_cli_envelope(tmp_path):
-    """The command prints what it queued; a bad pair is an error naming --envelope."""
-    env = {"PLANETSCOPE_DATA_DIR": str(tmp_path), "PATH": "/usr/bin:/bin", "PYTHONPATH": str(PROJECT_ROOT)}
-    run = [sys.executable, "-m", "app.cli", "templates", "build", "--fs-hz", "2048", "--degrees-percent", "0", "40"]
-    done = subprocess.run([*run, "--envelope", "11.8:1900", "12:2000"], env=env, capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    out = json.loads(done.stdout)
-    assert out["queued"] == out["banks"] == out["jobs"] > 0 and out["built"] == 0
-    bad = subprocess.run([*run, "--envelope", "12"], env=env, capture_output=True, text=True)
-    assert bad.returncode != 0 and "--envelope" in bad.stderr
-    both = subprocess.run([*run, "--envelope", "12:2000", "--speed-rpm", "12"], env=env, capture_output=True, text=True)
-    assert both.returncode != 0 and "--speed-rpm" in both.stderr
+def test_cli_envelope(tmp_path, monkeypatch, capsys):
+    """The command prints what it queued; a bad pair is an error naming --envelope (in this process)."""
+    from app.cli import main
+
+    monkeypatch.setenv("PLANETSCOPE_DATA_DIR", str(tmp_path))
+    monkeypatch.delenv("PLANETSCOPE_DATABASE_URL", raising=False)
+
+    def run(*args: str) -> tuple[int, str, str]:
+        base = ["templates", "build", "--fs-hz", "2048", "--degrees-percent", "0", "40"]
+        try:
+            code = main([*base, *args])
+        except SystemExit as exc:  # argparse's refusal
+            code = int(exc.code or 0)
+        out = capsys.readouterr()
+        return code, out.out, out.err
+
+    code, out, err = run("--envelope", "11.8:1900", "12:2000")
+    assert code == 0, err
+    queued = json.loads(out)
+    assert queued["queued"] == queued["banks"] == queued["jobs"] > 0 and queued["built"] == 0
+    code, _, err = run("--envelope", "12")
+    assert code != 0 and "--envelope" in err
+    code, _, err = run("--envelope", "12:2000", "--speed-rpm", "12")
+    assert code != 0 and "--speed-rpm" in err
 
 
 @pytest.mark.slow  # a service with its pool and two diagnoses (about 20 s)

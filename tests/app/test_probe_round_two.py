@@ -17,6 +17,17 @@ from tests.support import PROJECT_ROOT
 FAR_TIMES = ["0001-01-01T00:00:00+01:00", "9999-12-31T23:59:59-01:00"]
 
 
+def _main(monkeypatch, capsys, data_dir, *args: str) -> tuple[int, str]:
+    """The command run in this process on ``data_dir`` (its SQLite database): (exit status, stderr)."""
+    from app.cli import main
+
+    monkeypatch.setenv("PLANETSCOPE_DATA_DIR", str(data_dir))
+    monkeypatch.delenv("PLANETSCOPE_DATABASE_URL", raising=False)
+    capsys.readouterr()
+    code = main(list(args))
+    return code, capsys.readouterr().err
+
+
 def _cli(data_dir, *args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "PLANETSCOPE_DATA_DIR": str(data_dir)}
     env.pop("PLANETSCOPE_DATABASE_URL", None)
@@ -31,19 +42,19 @@ def _cli(data_dir, *args: str) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("option", ["--since", "--until"])
-def test_the_commands_take_times_by_the_routes_rule(tmp_path, option):
+def test_the_commands_take_times_by_the_routes_rule(tmp_path, option, monkeypatch, capsys):
     """`baseline set` printed an OverflowError traceback for a time whose UTC form leaves the calendar; it, and
-    `reanalyze`, now say which option and why (exit 2), as the routes do (app/core/times.py)."""
+    `reanalyze`, now say which option and why (exit 2), as the routes do (app/core/times.py). In this process:
+    a traceback would be the exception itself."""
     for stamp in FAR_TIMES:
-        done = _cli(tmp_path, "baseline", "set", "WTG-01", option, stamp)
-        assert done.returncode == 2, done.stderr
-        assert "Traceback" not in done.stderr
-        assert f"error: {option}: {stamp} is outside the years 1900-8999 (in UTC)" in done.stderr
-    no_zone = _cli(tmp_path, "baseline", "set", "WTG-01", option, "2026-12-01T00:00:00")
-    assert no_zone.returncode == 2 and f"{option}: give a zone" in no_zone.stderr
+        code, err = _main(monkeypatch, capsys, tmp_path, "baseline", "set", "WTG-01", option, stamp)
+        assert code == 2, err
+        assert f"error: {option}: {stamp} is outside the years 1900-8999 (in UTC)" in err
+    code, err = _main(monkeypatch, capsys, tmp_path, "baseline", "set", "WTG-01", option, "2026-12-01T00:00:00")
+    assert code == 2 and f"{option}: give a zone" in err
     if option == "--since":
-        done = _cli(tmp_path, "reanalyze", "--since", FAR_TIMES[0])
-        assert done.returncode == 2 and "Traceback" not in done.stderr and "outside the years" in done.stderr
+        code, err = _main(monkeypatch, capsys, tmp_path, "reanalyze", "--since", FAR_TIMES[0])
+        assert code == 2 and "outside the years" in err
 
 
 def _baseline_row(asset_id: str):
@@ -322,37 +333,38 @@ def test_a_console_bookmark_with_a_trailing_slash_finds_its_page(make_service):
         assert client.get("/console/nothing/", follow_redirects=False).status_code == 404
 
 
-def test_an_empty_keys_file_variable_refuses_to_start(tmp_path):
+def test_an_empty_keys_file_variable_refuses_to_start(tmp_path, monkeypatch, capsys):
     """`PLANETSCOPE_API_KEYS_FILE=` (set, empty) started a server that answered 503 to every call (the empty
-    path is the working directory, not a keys file); it now refuses to start, naming the variable."""
-    env = {**os.environ, "PLANETSCOPE_DATA_DIR": str(tmp_path / "data"), "PLANETSCOPE_API_KEYS_FILE": ""}
+    path is the working directory, not a keys file); it now refuses to start, naming the variable. In this
+    process, with a uvicorn that fails the test if the service would start."""
+    import uvicorn
+
+    def started(*_args, **_kwargs):
+        raise AssertionError("serve started with an unusable PLANETSCOPE_API_KEYS_FILE")
+
+    monkeypatch.setattr(uvicorn, "run", started)
     for value in ("", "  ", str(tmp_path)):
-        env["PLANETSCOPE_API_KEYS_FILE"] = value
-        done = subprocess.run(
-            [sys.executable, "-m", "app.cli", "serve", "--port", "0"],
-            env=env,
-            cwd=PROJECT_ROOT,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert done.returncode == 2, (value, done.stderr)
-        assert "error: PLANETSCOPE_API_KEYS_FILE:" in done.stderr and "Traceback" not in done.stderr
+        monkeypatch.setenv("PLANETSCOPE_API_KEYS_FILE", value)
+        code, err = _main(monkeypatch, capsys, tmp_path / "data", "serve", "--port", "0")
+        assert code == 2, (value, err)
+        assert "error: PLANETSCOPE_API_KEYS_FILE:" in err
 
 
-def test_waiting_for_builds_that_nothing_runs_ends_at_once(tmp_path):
+def test_waiting_for_builds_that_nothing_runs_ends_at_once(tmp_path, monkeypatch, capsys):
     """`planetscope templates build --envelope … --wait` with no service or worker on the database waited for
     ever (`queued=4, running=0`). When none of the jobs has started after FOLLOW_IDLE_S and no node holds a
-    live lease on the database, it says so and exits 3; the jobs stay queued for a service to run."""
+    live lease on the database, it says so and exits 3; the jobs stay queued for a service to run. (In this
+    process, with the 15 s of FOLLOW_IDLE_S made 1 s.)"""
     from sqlalchemy import create_engine, text
 
-    from app.cli import FOLLOW_IDLE_S
+    from app import cli
 
+    monkeypatch.setattr(cli, "FOLLOW_IDLE_S", 1.0)
     args = ["templates", "build", "--fs-hz", "2048", "--degrees-percent", "0", "40", "--envelope", "11.8:1900"]
-    done = _cli(tmp_path, *args, "12:2000", "--wait")
-    assert done.returncode == 3, done.stderr
-    assert f"none of the 4 jobs started in {FOLLOW_IDLE_S:g} s" in done.stderr
-    assert "planetscope serve" in done.stderr and "Traceback" not in done.stderr
+    code, err = _main(monkeypatch, capsys, tmp_path, *args, "12:2000", "--wait")
+    assert code == 3, err
+    assert "none of the 4 jobs started in 1 s" in err
+    assert "planetscope serve" in err
     engine = create_engine(f"sqlite:///{tmp_path}/planetscope.db")
     try:
         with engine.connect() as connection:

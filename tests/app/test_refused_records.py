@@ -59,6 +59,7 @@ def backend(request) -> dict:
     return {"database_url": request.getfixturevalue("fresh_postgres_url")}
 
 
+@pytest.mark.slow  # eight posts at once (seven refused, one kept) through a warm service, per backend (~7 s each)
 def test_refused_records_keep_nothing_under_concurrency(make_service, tmp_path, backend, record_bytes):
     """Three distinct noise records and one repeated three times, posted at once: all 422, and no file, no
     ``records`` row, no diagnosis and no job of theirs stay. The loose record posted at the same time for
