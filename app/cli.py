@@ -814,6 +814,61 @@ def _cmd_baseline_set(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_events_add(args: argparse.Namespace) -> int:
+    """Record an asset event in the service's database, as ``POST /v1/assets/{asset_id}/events`` does."""
+    import datetime as dt
+    import re
+
+    from app.core.times import parse_time
+    from app.persistence import repository as repo
+    from app.web.documents import event_document
+    from app.web.schemas import ASSET_PATTERN
+
+    if not re.fullmatch(ASSET_PATTERN, args.asset):
+        print(f"error: ASSET: {args.asset!r} is not an asset id (letters, digits, . _ -)", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.note is not None and len(args.note) > 500:
+        print(f"error: --note: at most 500 characters, got {len(args.note)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    at = parse_time(args.at, "--at")
+    if at > dt.datetime.now(dt.UTC) + dt.timedelta(seconds=settings().clock_skew_s):
+        print(f"error: --at: {args.at} is in the future", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    sessions, engine = _database()
+    try:
+        with sessions() as session:
+            try:
+                row, created = repo.add_event(session, args.asset, args.type, at, args.note, "command line")
+            except repo.EventConflict as exc:
+                print(
+                    f"error: --note: a {args.type} event of {args.asset} at {args.at} is recorded already "
+                    f"({exc.existing.id}) with another note",
+                    file=sys.stderr,
+                )
+                return EXIT_BAD_INPUT
+            print(json.dumps({**jsonable(event_document(row)), "created": created}, indent=2))
+    finally:
+        engine.dispose()
+    return 0
+
+
+def _cmd_events_list(args: argparse.Namespace) -> int:
+    from app.core.times import parse_time
+    from app.persistence import repository as repo
+    from app.web.documents import event_document
+
+    since = parse_time(args.since, "--since") if args.since is not None else None
+    until = parse_time(args.until, "--until") if args.until is not None else None
+    sessions, engine = _database()
+    try:
+        with sessions() as session:
+            rows = repo.list_events(session, args.asset, since, until, args.limit)
+            print(json.dumps([jsonable(event_document(r)) for r in rows], indent=2))
+    finally:
+        engine.dispose()
+    return 0
+
+
 def _cmd_baseline_show(args: argparse.Namespace) -> int:
     from app.jobs.baselines import baseline_document
     from app.persistence import repository as repo
@@ -1145,6 +1200,25 @@ def build_parser() -> argparse.ArgumentParser:
     bclear = bsub.add_parser("clear", help="remove the baseline")
     bclear.add_argument("asset")
     bclear.set_defaults(func=_cmd_baseline_clear)
+    events = sub.add_parser(
+        "events",
+        help="what was done to an asset (maintenance, a replaced bearing or sensor) in the service's database",
+        description="Record or list an asset's events, as POST and GET /v1/assets/{asset_id}/events do. Works on "
+        "the database of PLANETSCOPE_DATA_DIR / PLANETSCOPE_DATABASE_URL.",
+    )
+    esub = events.add_subparsers(dest="events_command", required=True)
+    eadd = esub.add_parser("add", help="record an event (the same asset, type and time is the same event)")
+    eadd.add_argument("asset", help="the asset id")
+    eadd.add_argument("--type", required=True, choices=("maintenance", "bearing_replaced", "sensor_replaced"))
+    eadd.add_argument("--at", required=True, help="when it was done (ISO 8601 with zone)")
+    eadd.add_argument("--note", default=None, help="free text for the people who read the history")
+    eadd.set_defaults(func=_cmd_events_add)
+    elist = esub.add_parser("list", help="the asset's events, newest first (JSON)")
+    elist.add_argument("asset")
+    elist.add_argument("--since", default=None, help="at or after this time (ISO 8601 with zone)")
+    elist.add_argument("--until", default=None, help="before this time")
+    elist.add_argument("--limit", type=_positive(int), default=100, help="at most this many (default 100)")
+    elist.set_defaults(func=_cmd_events_list)
     keys = sub.add_parser("keys", help="API keys of the service (PLANETSCOPE_API_KEYS_FILE)")
     ksub = keys.add_subparsers(dest="keys_command", required=True)
     create = ksub.add_parser("create", help="add a key and print it once")

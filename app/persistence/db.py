@@ -231,6 +231,24 @@ class BaselineRow(Base):
     __table_args__ = (UniqueConstraint("asset_id", name="uq_baselines_asset"),)
 
 
+class AssetEventRow(Base):
+    """Something done to an asset that changes what its records mean: maintenance, a replaced bearing, a
+    replaced sensor. One row per (asset, type, time): a repeated post is the same event."""
+
+    __tablename__ = "asset_events"
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    asset_id: Mapped[str] = mapped_column(String(64))
+    type: Mapped[str] = mapped_column(String(32))
+    at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    note: Mapped[str | None] = mapped_column(String(500), nullable=True)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    created_by: Mapped[str] = mapped_column(String(64))
+    __table_args__ = (
+        UniqueConstraint("asset_id", "type", "at", name="uq_asset_events"),
+        Index("ix_asset_events_asset_at", "asset_id", "at"),
+    )
+
+
 class RetiredBaselineRow(Base):
     """A baseline replaced or removed (``retired_at``), kept so that a re-analysis of a diagnosis judged against
     it is judged against it again (``planetscope reanalyze``); never served as the asset's baseline."""

@@ -21,6 +21,7 @@ from sqlalchemy.orm import Session
 
 from app.persistence.assets import STATE_RANK, TREND_COLUMNS, newest_per_asset
 from app.persistence.db import (
+    AssetEventRow,
     AssetRow,
     BaselineRow,
     DiagnosisRow,
@@ -675,3 +676,56 @@ def delete_baseline(session: Session, asset_id: str) -> bool:
 def baseline_by_id(session: Session, baseline_id: str) -> BaselineRow | RetiredBaselineRow | None:
     """A baseline by its id, the asset's current one or a retired one."""
     return session.get(BaselineRow, baseline_id) or session.get(RetiredBaselineRow, baseline_id)
+
+
+# ------------------------------------------------------------------ asset events
+class EventConflict(Exception):
+    """An event of this asset, type and time is recorded with another note."""
+
+    def __init__(self, existing: AssetEventRow):
+        super().__init__(existing.id)
+        self.existing = existing
+
+
+def _event(session: Session, asset_id: str, kind: str, at: dt.datetime) -> AssetEventRow | None:
+    return session.scalars(
+        select(AssetEventRow).where(
+            AssetEventRow.asset_id == asset_id, AssetEventRow.type == kind, AssetEventRow.at == at
+        )
+    ).first()
+
+
+def add_event(
+    session: Session, asset_id: str, kind: str, at: dt.datetime, note: str | None, created_by: str
+) -> tuple[AssetEventRow, bool]:
+    """Record an asset event once: (the event, whether this call recorded it). The same asset, type and time is
+    the same event, also between concurrent posts (the unique index decides); with another note it is
+    :class:`EventConflict`."""
+    existing = _event(session, asset_id, kind, at)
+    if existing is None:
+        row = AssetEventRow(id=new_id("ev"), asset_id=asset_id, type=kind, at=at, note=note, created_by=created_by)
+        try:
+            with session.begin_nested():
+                session.add(row)
+            session.commit()
+            return row, True
+        except IntegrityError:
+            session.rollback()
+            existing = _event(session, asset_id, kind, at)
+            if existing is None:
+                raise
+    if (existing.note or None) != (note or None):
+        raise EventConflict(existing)
+    return existing, False
+
+
+def list_events(
+    session: Session, asset_id: str, since: dt.datetime | None, until: dt.datetime | None, limit: int
+) -> list[AssetEventRow]:
+    """The asset's events in [since, until), newest first."""
+    query = select(AssetEventRow).where(AssetEventRow.asset_id == asset_id)
+    if since is not None:
+        query = query.where(AssetEventRow.at >= since)
+    if until is not None:
+        query = query.where(AssetEventRow.at < until)
+    return list(session.scalars(query.order_by(AssetEventRow.at.desc(), AssetEventRow.id).limit(limit)).all())

@@ -7,7 +7,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from app.persistence.db import AssetRow, DiagnosisRow, JobRow, SimulationRow, TemplateSetRow
+from app.persistence.db import AssetEventRow, AssetRow, DiagnosisRow, JobRow, SimulationRow, TemplateSetRow
 
 
 def diagnosis_document(row: DiagnosisRow) -> dict[str, Any]:
@@ -211,3 +211,16 @@ def template_document(row: TemplateSetRow, cache: Any = None) -> dict[str, Any]:
         bank = cache.load(row.id)
         doc["features"] = bank.features if bank is not None else None
     return doc
+
+
+def event_document(row: AssetEventRow) -> dict[str, Any]:
+    """An asset event as ``GET /v1/assets/{asset_id}/events`` serves it."""
+    return {
+        "id": row.id,
+        "asset_id": row.asset_id,
+        "type": row.type,
+        "at": row.at,
+        "note": row.note,
+        "created_at": row.created_at,
+        "created_by": row.created_by,
+    }

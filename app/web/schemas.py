@@ -585,6 +585,34 @@ class Baseline(BaseModel):
     records: list[BaselineRecord]
 
 
+#: What was done to an asset that changes what its records mean (a learned baseline starts again after it).
+AssetEventType = Literal["maintenance", "bearing_replaced", "sensor_replaced"]
+
+
+class AssetEventRequest(Strict):
+    """`POST /v1/assets/{asset_id}/events`: something done to the asset, and when."""
+
+    type: AssetEventType = Field(..., description="what was done", examples=["bearing_replaced"])
+    at: ServiceTime = Field(
+        ..., description="when it was done, ISO 8601 with a zone (not in the future)", examples=["2026-11-03T08:00:00Z"]
+    )
+    note: str | None = Field(None, max_length=500, description="free text for the people who read the history")
+
+
+class AssetEvent(BaseModel):
+    id: str = Field(..., examples=["ev_5f0c2a9e4b7d4c1a8e3f6b2d"])
+    asset_id: str
+    type: AssetEventType
+    at: dt.datetime
+    note: str | None = None
+    created_at: dt.datetime
+    created_by: str = Field(..., description="the name of the key (or `command line`) that recorded it")
+
+
+class AssetEventList(BaseModel):
+    items: list[AssetEvent]
+
+
 class FleetCounts(BaseModel):
     """Assets per state, over every page of the fleet the other filters select (the `state` filter aside)."""
 

@@ -32,6 +32,7 @@ TABLES = {
     "baselines",
     "retired_baselines",
     "rate_buckets",
+    "asset_events",
 }
 
 

@@ -9,7 +9,7 @@ import math
 import re
 from typing import Annotated, Any, get_args
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Path, Query, Request
 from fastapi.responses import Response
 from pydantic import StringConstraints
 
@@ -19,7 +19,7 @@ from app.core.times import ServiceTime
 from app.jobs.baselines import BaselineProblem, baseline_document, make_baseline
 from app.persistence import repository as repo
 from app.web.deps import AnyKey, DatabaseDep, ReadKey, SettingsDep
-from app.web.documents import asset_summary, recent_point, trend_point
+from app.web.documents import asset_summary, event_document, recent_point, trend_point
 from app.web.routes.common import (
     PNG_RESPONSE,
     PROBLEM_RESPONSES,
@@ -31,6 +31,9 @@ from app.web.routes.common import (
 )
 from app.web.schemas import (
     ASSET_PATTERN,
+    AssetEvent,
+    AssetEventList,
+    AssetEventRequest,
     AssetList,
     Baseline,
     BaselineRequest,
@@ -214,12 +217,12 @@ async def get_recent_trends(
 
 
 # ------------------------------------------------------------------ baselines
-def _may_set_baseline(principal: Principal, asset_id: str) -> None:
-    """Setting or clearing a baseline: an admin key, or an ingest key granted the asset."""
+def _may_change_asset(principal: Principal, asset_id: str, what: str) -> None:
+    """Setting or clearing a baseline, recording an event: an admin key, or an ingest key granted the asset."""
     principal.check_asset(asset_id)
     if not (principal.has_scope("admin") or principal.has_scope("ingest")):
         raise Problem(
-            403, f"the key {principal.name!r} needs the 'ingest' scope on {asset_id!r} (or 'admin') to set its baseline"
+            403, f"the key {principal.name!r} needs the 'ingest' scope on {asset_id!r} (or 'admin') to {what}"
         )
 
 
@@ -237,7 +240,7 @@ def _baseline_problem(exc: BaselineProblem) -> Problem:
     responses=PROBLEM_RESPONSES,
 )
 async def put_baseline(db: DatabaseDep, asset_id: str, body: BaselineRequest, principal: AnyKey) -> Any:
-    _may_set_baseline(principal, asset_id)
+    _may_change_asset(principal, asset_id, "set its baseline")
     by_ids = body.diagnosis_ids is not None
     if by_ids == (body.since is not None or body.until is not None):
         raise field_problem(
@@ -284,7 +287,70 @@ async def get_baseline(db: DatabaseDep, asset_id: str, principal: ReadKey) -> Ba
     responses=PROBLEM_RESPONSES,
 )
 async def delete_baseline(db: DatabaseDep, asset_id: str, principal: AnyKey) -> Response:
-    _may_set_baseline(principal, asset_id)
+    _may_change_asset(principal, asset_id, "set its baseline")
     if not await db.write(repo.delete_baseline, asset_id):
         raise Problem(404, f"asset {asset_id!r} has no baseline")
     return Response(status_code=204)
+
+
+# ------------------------------------------------------------------ events
+@router.post(
+    "/assets/{asset_id}/events",
+    status_code=201,
+    response_model=AssetEvent,
+    summary="record what was done to the asset: maintenance, a replaced bearing or sensor (admin, or ingest on it)",
+    responses={
+        200: {"model": AssetEvent, "description": "the same event, recorded before"},
+        409: PROBLEM_RESPONSES[422] | {"description": "the same event is recorded with another note"},
+        **PROBLEM_RESPONSES,
+    },
+)
+async def post_event(
+    response: Response,
+    db: DatabaseDep,
+    settings: SettingsDep,
+    asset_id: Annotated[str, Path(pattern=ASSET_PATTERN)],
+    body: AssetEventRequest,
+    principal: AnyKey,
+) -> AssetEvent:
+    """Record an event of the asset; the same asset, type and time is the same event (200 when repeated)."""
+    _may_change_asset(principal, asset_id, "record its events")
+    now = dt.datetime.now(dt.UTC)
+    if body.at > now + dt.timedelta(seconds=settings.clock_skew_s):
+        raise field_problem(
+            "at", f"{body.at.isoformat()} is in the future (now {now.isoformat(timespec='seconds')})", prefix=("body",)
+        )
+    try:
+        row, created = await db.write(repo.add_event, asset_id, body.type, body.at, body.note, principal.name)
+    except repo.EventConflict as exc:
+        raise Problem(
+            409,
+            f"a {body.type} event of {asset_id!r} at {body.at.isoformat()} is recorded already ({exc.existing.id}) "
+            "with another note; an event is its asset, type and time",
+            slug="conflict",
+        ) from None
+    if not created:
+        response.status_code = 200
+    response.headers["Location"] = f"/v1/assets/{asset_id}/events"
+    return AssetEvent.model_validate(event_document(row))
+
+
+@router.get(
+    "/assets/{asset_id}/events",
+    summary="the asset's events, newest first",
+    response_model=AssetEventList,
+    responses=PROBLEM_RESPONSES,
+)
+async def list_events(
+    db: DatabaseDep,
+    settings: SettingsDep,
+    asset_id: Annotated[str, Path(pattern=ASSET_PATTERN)],
+    principal: ReadKey,
+    since: Annotated[ServiceTime | None, Query(description="at or after (ISO 8601 with zone)")] = None,
+    until: Annotated[ServiceTime | None, Query(description="before (ISO 8601 with zone)")] = None,
+    limit: Annotated[int, Query(ge=1, description="at most this many (at most PLANETSCOPE_MAX_LIST_LIMIT)")] = 100,
+) -> AssetEventList:
+    principal.check_asset(asset_id)
+    list_limit(limit, settings)
+    rows = await db.read(repo.list_events, asset_id, since, until, limit)
+    return AssetEventList(items=[AssetEvent.model_validate(event_document(r)) for r in rows])
