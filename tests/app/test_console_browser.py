@@ -573,6 +573,30 @@ def test_asset_page(page, console, artifacts):
     check_page(page, artifacts, "asset")
 
 
+def test_asset_events_are_recorded_and_listed(page, console, artifacts):
+    """The engineer records a replaced bearing on the asset page: a time in the future is refused next to its
+    field (the service's 422 names ``at``), a right one appears in the events table, newest first."""
+    sign_in(page, console, "engineer")
+    page.goto(f"{console['base']}/console/assets/WTG-01")
+    form = page.locator("#event-form")
+    expect(form).to_be_visible()
+    expect(page.locator("#events p.muted")).to_have_text("No events recorded.")
+    form.get_by_label("Event").select_option("bearing_replaced")
+    form.get_by_label("At (UTC)").fill("2999-01-01T08:00:00")
+    form.get_by_role("button", name="Record the event").click()
+    expect(page.locator("#event-at-error")).to_contain_text("in the future")
+    expect(page.locator("#events-table tbody tr")).to_have_count(0)
+    form.get_by_label("At (UTC)").fill("2026-11-03T08:00:00")
+    form.get_by_label("Note").fill("planet 2 bearing, work order 4471")
+    form.get_by_role("button", name="Record the event").click()
+    rows = page.locator("#events-table tbody tr")
+    expect(rows).to_have_count(1)
+    expect(rows.first).to_contain_text("Bearing replaced")
+    expect(rows.first).to_contain_text("work order 4471")
+    expect(page.locator("#event-at-error")).to_have_text("")
+    check_page(page, artifacts, "asset-events")
+
+
 def test_reference_spectra_side_by_side(page, console, artifacts):
     sign_in(page, console)
     page.goto(f"{console['base']}/console/reference")
@@ -648,13 +672,15 @@ def test_a_fleet_of_10000_assets_opens_with_its_alarm_on_top_in_a_few_requests(b
     """Issue #26 item 1: with 3 012 assets, one in alarm, the fleet page showed 2000 rows, "2000 assets: 2000
     normal" and no alarm under the alarm filter, after two requests per asset (4 022 on one load, 1 953 of them
     429 from the key's own rate). 10 000 assets here, seeded in the database, one in alarm, and a key whose rate
-    is 10 requests at once and 1 a second: the page opens on the alarm with the fleet's counts, the alarm filter
+    is 12 requests at once and 1 a second: the page opens on the alarm with the fleet's counts, the alarm filter
     and the next page are one query each with the page's sparklines, and no answer is a 429. The load time is
     measured by benchmarks/fleet_console.py, not here."""
     from tests.support.fleet import big_fleet, fleet_server
 
     alarm = "WTG-07321"
-    with fleet_server(tmp_path, big_fleet(10_000, alarm_at=7321), rate_per_minute=60, rate_burst=10) as fleet:
+    # a burst of 12 holds the test's 11 requests however fast the machine clicks through the five views (with
+    # 10, a quiet machine made the eleventh within the first second: a 429); the regression made thousands
+    with fleet_server(tmp_path, big_fleet(10_000, alarm_at=7321), rate_per_minute=60, rate_burst=12) as fleet:
         tab = browser_context.new_page()
         calls: list[str] = []
         statuses: list[int] = []

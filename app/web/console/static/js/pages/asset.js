@@ -1,10 +1,11 @@
 // Asset: the degree trend with its interval band, RMS and the ISO 10816-21 value over time, the baseline when
-// the service has one for the asset, and the list of its diagnoses.
+// the service has one for the asset, the list of its diagnoses, and its events (with a form to record one).
 
 import { h, replace, stateBadge, percent, interval, utc, num, mostLikelyCause, causeName, facts, section, message,
   setTitle } from "../dom.js";
-import { api, listAll } from "../api.js";
+import { api, listAll, hasScope, mayAsset, ApiError } from "../api.js";
 import { trendChart, rmsChart } from "../charts.js";
+import { field } from "./upload.js";
 
 const MAX_DIAGNOSES = 1000;
 
@@ -28,12 +29,78 @@ function baselineSection(baseline) {
         h("a", { href: `/console/diagnoses/${encodeURIComponent(id)}` }, String(id))])) : null);
 }
 
+const EVENT_TYPES = [["maintenance", "Maintenance"], ["bearing_replaced", "Bearing replaced"],
+  ["sensor_replaced", "Sensor replaced"]];
+const EVENT_NAME = Object.fromEntries(EVENT_TYPES);
+
+/** The asset's events (maintenance, a replaced bearing or sensor), newest first, and, for a key that may
+ * record them, a form that posts one (POST /v1/assets/{id}/events), each refusal next to the field it names. */
+function eventsSection(assetId, events) {
+  const body = h("tbody", null);
+  const draw = (items) => {
+    replace(body, ...items.map((e) => h("tr", { dataset: { event: e.id } },
+      h("th", { scope: "row" }, utc(e.at)), h("td", null, EVENT_NAME[e.type] || e.type),
+      h("td", null, e.note || "—"), h("td", null, e.created_by))));
+  };
+  draw(events);
+  const table = h("div", { class: "table-holder" }, h("table", { class: "data", id: "events-table" },
+    h("caption", { class: "visually-hidden" }, `Events of ${assetId}, newest first`),
+    h("thead", null, h("tr", null, ...["At", "Event", "Note", "Recorded by"].map((t) => h("th", { scope: "col" }, t)))),
+    body));
+  const empty = h("p", { class: "muted", hidden: events.length > 0 }, "No events recorded.");
+  if (!(hasScope("ingest") && mayAsset(assetId))) return section("Events", { id: "events" }, empty, table);
+
+  const f = {
+    type: field("event-type", "Event", h("select", { name: "type" },
+      ...EVENT_TYPES.map(([value, label]) => h("option", { value }, label)))),
+    at: field("event-at", "At (UTC)", h("input", { type: "datetime-local", name: "at", step: 1, required: true }),
+      "when it was done"),
+    note: field("event-note", "Note", h("input", { type: "text", name: "note", maxLength: 500, autocomplete: "off" }),
+      "optional, e.g. the work order"),
+  };
+  const formError = h("div", { class: "form-error", role: "alert" });
+  const submit = h("button", { type: "submit", class: "btn btn-primary", id: "event-submit" }, "Record the event");
+  const form = h("form", { id: "event-form", noValidate: true }, f.type.element, f.at.element, f.note.element,
+    submit, formError);
+  form.addEventListener("submit", async (event) => {
+    event.preventDefault();
+    Object.values(f).forEach((x) => { x.error.textContent = ""; x.control.removeAttribute("aria-invalid"); });
+    replace(formError);
+    const show = (name, msg) => {
+      const target = f[name];
+      if (!target) return false;
+      target.error.textContent = msg;
+      target.control.setAttribute("aria-invalid", "true");
+      return true;
+    };
+    if (!f.at.control.value) { show("at", "enter when it was done"); return; }
+    const payload = { type: f.type.control.value, at: `${f.at.control.value}Z` };
+    if (f.note.control.value.trim()) payload.note = f.note.control.value.trim();
+    submit.disabled = true;
+    try {
+      await api(`/v1/assets/${encodeURIComponent(assetId)}/events`, { method: "POST", body: payload });
+      const fresh = await api(`/v1/assets/${encodeURIComponent(assetId)}/events`);
+      draw(fresh.items);
+      empty.hidden = fresh.items.length > 0;
+      f.note.control.value = "";
+    } catch (err) {
+      if (!(err instanceof ApiError)) throw err;
+      const placed = err.errors.filter((x) => show(String((x.loc || [])[1] || ""), x.msg));
+      if (!placed.length) formError.appendChild(h("p", null, `${err.problem.title || "Refused"}: ${err.message}`));
+    } finally {
+      submit.disabled = false;
+    }
+  });
+  return section("Events", { id: "events" }, empty, table, form);
+}
+
 export async function renderAsset(root, [assetId]) {
   setTitle(assetId);
   const enc = encodeURIComponent(assetId);
-  const [items, baseline] = await Promise.all([
+  const [items, baseline, events] = await Promise.all([
     listAll(`/v1/diagnoses?asset_id=${enc}&limit=100`, { max: MAX_DIAGNOSES }),
     api(`/v1/assets/${enc}/baseline`).catch(() => null),     // no baseline (404) or no such route yet: nothing shown
+    api(`/v1/assets/${enc}/events`).then((r) => r.items).catch(() => []),
   ]);
   const latest = items[0];
   const head = h("div", { class: "page-head" },
@@ -43,7 +110,7 @@ export async function renderAsset(root, [assetId]) {
       latest.severity ? ` · degree ${percent(latest.severity.degree_percent)} (${interval(latest.severity.interval_percent)})` : "")
       : null);
   if (!items.length) {
-    replace(root, head, message("info", `No diagnoses of ${assetId} yet.`));
+    replace(root, head, message("info", `No diagnoses of ${assetId} yet.`), eventsSection(assetId, events));
     return;
   }
   const done = items.filter((d) => d.status === "done" && d.severity).reverse();
@@ -81,7 +148,8 @@ export async function renderAsset(root, [assetId]) {
         h("thead", null, h("tr", null, ...["Measured at", "State", "Degree", "90 % interval", "Most likely cause",
           "RMS [m/s²]", "ISO zone", "Speed", "Speed from"].map((t) => h("th", { scope: "col" }, t)))),
         h("tbody", null, ...rows))),
-      items.length >= MAX_DIAGNOSES ? h("p", { class: "muted" }, `The newest ${MAX_DIAGNOSES} are shown.`) : null));
+      items.length >= MAX_DIAGNOSES ? h("p", { class: "muted" }, `The newest ${MAX_DIAGNOSES} are shown.`) : null),
+    eventsSection(assetId, events));
   if (done.length) {
     trend.mount();
     rms.mount();

@@ -6,7 +6,8 @@ import { api, followJob, session, ApiError } from "../api.js";
 
 const FORMATS = ["csv", "npy", "wav", "f32le", "json", "uff", "tdms"];
 
-function field(id, label, control, help) {
+/** A labelled form control with its help and its error line (the error names what to fix). */
+export function field(id, label, control, help) {
   const error = h("p", { class: "field-error", id: `${id}-error` });
   const describedBy = [help ? `${id}-help` : null, `${id}-error`].filter(Boolean).join(" ");
   control.id = id;
