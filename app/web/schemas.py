@@ -248,6 +248,22 @@ class Features(BaseModel):
     planet_pass_harmonics: list[Line] = Field(default_factory=list, description="envelope lines at m N f_c")
     fault_to_path_ratio: float | None = Field(None, description="docs/model.md V6 ratio (fault lines / path lines)")
     mesh_sidebands: list[Line] = Field(default_factory=list, description="spectrum lines at f_m + k f_c")
+    envelope_band_rule: str | None = Field(
+        None, description="how the envelope band was chosen: `auto`, `kurtogram`, or `given` (the band asked for)"
+    )
+    carrier_phasors: list[list[float]] | None = Field(
+        None,
+        description="the envelope lines k f_c (k = 1..10) as complex values [re, im] at their bins, phases from "
+        "the record's first sample (what a baseline subtracts)",
+    )
+    fault_noise: list[float] | None = Field(
+        None, description="the envelope's noise floor at each fault line k f_c (k not a multiple of N) [m/s²]"
+    )
+    path_bands: dict[str, Any] | None = Field(
+        None, description="the transfer-path band ratios (empty when the speed varied within the record)"
+    )
+    order_tracked: bool | None = Field(None, description="whether the record was resampled to the carrier angle")
+    analysed_duration_s: float | None = Field(None, description="the whole carrier turns kept for the analysis [s]")
 
 
 CauseName = Literal["healthy", "looseness", "load_sharing", "torque_ripple", "unexplained"]
@@ -414,11 +430,29 @@ class SeverityOut(BaseModel):
     )
 
 
+class Iso10816Evaluation(BaseModel):
+    """One band of the ISO 10816-21 gearbox evaluation (every field optional: a stored diagnosis is served as it
+    was made)."""
+
+    model_config = ConfigDict(extra="allow")
+    quantity: str | None = Field(None, description="`acceleration` or `velocity`")
+    band: list[float] | None = Field(None, description="[lo, hi] [Hz]")
+    value: float | None = Field(None, description="the band's RMS, in `unit`")
+    unit: str | None = None
+    zone: str | None = Field(None, description="`A/B`, `C` or `D`")
+    boundaries: dict[str, float] | None = Field(None, description="the zone boundaries `B/C` and `C/D`, in `unit`")
+
+
 class Iso10816(BaseModel):
     model_config = ConfigDict(extra="allow")
     zone: str | None = None
     band: str | None = None
     value: float | None = None
+    unit: str | None = Field(None, description="the unit of `value` (`m/s2` or `mm/s`)")
+    evaluations: list[Iso10816Evaluation] | None = Field(
+        None, description="every band the record's rate and length allow; `zone` is the worst"
+    )
+    provenance: str | None = Field(None, description="the standard and table the zone boundaries come from")
 
 
 class HistoryEntry(BaseModel):
