@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from prometheus_client import CollectorRegistry, Counter, Histogram
@@ -33,6 +33,16 @@ class Metrics:
         )
         self.diagnoses = Counter(
             "planetscope_diagnosis_runs", "diagnosis job runs by outcome", ["outcome"], registry=self.registry
+        )
+        #: a diagnosis from its acceptance (the job's creation) to its outcome, by phase (``queue``: waiting for
+        #: a worker, and for its templates when they were built; ``compute``: the analysis that decided it;
+        #: ``total``) and outcome (``done``, ``refused``: the record cannot be analysed)
+        self.diagnosis_duration = Histogram(
+            "planetscope_diagnosis_duration_seconds",
+            "a diagnosis from acceptance to its outcome [s], by phase (queue, compute, total) and outcome",
+            ["phase", "outcome"],
+            registry=self.registry,
+            buckets=(0.05, 0.1, 0.25, 0.5, 1, 2.5, 5, 10, 20, 30, 60, 120, 300, 600, 1800),
         )
         self.simulation_seconds = Counter(
             "planetscope_simulation_seconds",
@@ -66,3 +76,45 @@ class Metrics:
                 yield waiting
 
         self.registry.register(_Collector())
+
+    def add_asset_gauges(self, read: Callable[[], Iterable[Any]]) -> None:
+        """Per-asset gauges read from the fleet table at each scrape (``read()`` gives objects with
+        ``asset_id``, ``state``, ``degree_percent``, ``looseness_probability``, ``latest_measured_at`` and
+        ``has_baseline``): one series per asset and gauge, so 5 × the fleet's size (docs/api.md, "GET /metrics")."""
+
+        class _Collector:
+            def collect(self) -> Any:
+                state = GaugeMetricFamily(
+                    "planetscope_asset_state", "the asset's state: 0 normal, 1 watch, 2 alarm", labels=["asset_id"]
+                )
+                degree = GaugeMetricFamily(
+                    "planetscope_asset_degree_percent", "the asset's looseness degree [%]", labels=["asset_id"]
+                )
+                loose = GaugeMetricFamily(
+                    "planetscope_asset_looseness_probability", "the asset's P(looseness)", labels=["asset_id"]
+                )
+                seen = GaugeMetricFamily(
+                    "planetscope_asset_last_measurement_timestamp_seconds",
+                    "when the asset's newest record was measured [Unix s]; time() minus it is its silence",
+                    labels=["asset_id"],
+                )
+                baseline = GaugeMetricFamily(
+                    "planetscope_asset_baseline", "1 when the asset has a baseline, else 0", labels=["asset_id"]
+                )
+                for asset in read():
+                    labels = [asset.asset_id]
+                    if asset.state in STATE_VALUE:
+                        state.add_metric(labels, STATE_VALUE[asset.state])
+                    if asset.degree_percent is not None:
+                        degree.add_metric(labels, asset.degree_percent)
+                    if asset.looseness_probability is not None:
+                        loose.add_metric(labels, asset.looseness_probability)
+                    seen.add_metric(labels, asset.latest_measured_at.timestamp())
+                    baseline.add_metric(labels, 1.0 if asset.has_baseline else 0.0)
+                yield from (state, degree, loose, seen, baseline)
+
+        self.registry.register(_Collector())
+
+
+#: the value of ``planetscope_asset_state`` by state (an asset pending, failed or without a verdict has none)
+STATE_VALUE = {"normal": 0.0, "watch": 1.0, "alarm": 2.0}

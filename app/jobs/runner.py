@@ -28,6 +28,7 @@ from app.jobs import tasks
 from app.jobs.cost import simulation_cost, task_timeout
 from app.jobs.pool import TaskTimeout, WorkerPool
 from app.jobs.store import Claim, JobStore, Sessions
+from app.persistence.db import utcnow
 from app.persistence.jobrows import MAX_ATTEMPTS, TERMINAL, JobKind, JobStatus
 from model.errors import InputError
 
@@ -373,7 +374,9 @@ class JobRunner:
             return
         sha, meta, context = found
         # a re-analysis reaches the pool behind every other kind and never takes a reserved diagnosis slot
+        started = time.monotonic()
         outcome = await self.pool.submit(claim.kind, tasks.run_diagnosis, sha, meta, context)
+        self._observe_diagnosis(claim, outcome["status"], time.monotonic() - started)
         if outcome["status"] == "done":
             self.metrics.template_cache.labels(result="hit").inc()
             self._notify(
@@ -407,6 +410,18 @@ class JobRunner:
                     }
                     self._notify(await asyncio.to_thread(self.store.diagnosis_failed, claim, diagnosis_id, error))
         self.metrics.diagnoses.labels(outcome=outcome["status"]).inc()
+
+    def _observe_diagnosis(self, claim: Claim, status: str, compute_s: float) -> None:
+        """A diagnosis that reached its outcome (done, or refused by the analysis): its time since acceptance,
+        split into the wait (for a worker, and for its templates) and the analysis that decided it."""
+        if status not in ("done", "failed") or claim.kind != JobKind.DIAGNOSIS or claim.created_at is None:
+            return
+        outcome = "done" if status == "done" else "refused"
+        total = max((utcnow() - claim.created_at).total_seconds(), compute_s)
+        histogram = self.metrics.diagnosis_duration
+        histogram.labels(phase="total", outcome=outcome).observe(total)
+        histogram.labels(phase="compute", outcome=outcome).observe(compute_s)
+        histogram.labels(phase="queue", outcome=outcome).observe(total - compute_s)
 
     def _template_refusal(self, template: dict[str, Any]) -> dict[str, Any] | None:
         """The error that refuses the build a diagnosis needs when one of its simulations is over the budget."""

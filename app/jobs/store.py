@@ -51,6 +51,8 @@ class Claim:
     owner: str
     asset_id: str | None
     attempts: int
+    #: when the job was accepted (its row's creation)
+    created_at: dt.datetime | None = None
 
 
 def _give_up_if_interrupted_too_often(session: Session, row: JobRow) -> bool:
@@ -221,7 +223,9 @@ class JobStore:
                     .execution_options(synchronize_session=False),
                 )
                 if done:
-                    claimed.append(Claim(row.id, row.kind, row.params, row.owner, row.asset_id, attempt))
+                    claimed.append(
+                        Claim(row.id, row.kind, row.params, row.owner, row.asset_id, attempt, row.created_at)
+                    )
             session.commit()
         return claimed, failed
 
@@ -241,7 +245,7 @@ class JobStore:
             now = utcnow()
             row.status, row.started_at, row.attempts = JobStatus.RUNNING, now, row.attempts + 1
             row.node_id, row.heartbeat_at = node, now
-            claim = Claim(row.id, row.kind, row.params, row.owner, row.asset_id, row.attempts)
+            claim = Claim(row.id, row.kind, row.params, row.owner, row.asset_id, row.attempts, row.created_at)
             session.commit()
         return claim, []
 

@@ -60,7 +60,12 @@ def asset_values(asset_id: str, count: int, latest: Any) -> dict[str, Any]:
         "interval_percent": interval if interval is not None else severity.get("interval_percent"),
         "cause": top["cause"] if top else None,
         "cause_probability": float(top["probability"]) if top and top.get("probability") is not None else None,
+        "looseness_probability": _probability((severity.get("looseness") or {}).get("probability")),
     }
+
+
+def _probability(value: Any) -> float | None:
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
 
 
 def newest_per_asset(columns: Sequence[Any], asset_ids: Sequence[str], n: int, dialect: str) -> TextualSelect:

@@ -134,6 +134,8 @@ class AssetRow(Base):
     interval_percent: Mapped[list | None] = mapped_column(JSON)
     cause: Mapped[str | None] = mapped_column(String(32))
     cause_probability: Mapped[float | None] = mapped_column(Float)
+    #: P(looseness) of the latest done diagnosis (its ``severity.looseness.probability``)
+    looseness_probability: Mapped[float | None] = mapped_column(Float, nullable=True)
     __table_args__ = (
         Index("ix_assets_severity", "state_rank", "degree_rank", "asset_id"),
         Index("ix_assets_degree", "degree_rank", "state_rank", "asset_id"),

@@ -729,3 +729,33 @@ def list_events(
     if until is not None:
         query = query.where(AssetEventRow.at < until)
     return list(session.scalars(query.order_by(AssetEventRow.at.desc(), AssetEventRow.id).limit(limit)).all())
+
+
+# ------------------------------------------------------------------ per-asset metrics
+@dataclass(frozen=True)
+class AssetGauge:
+    """What ``/metrics`` says of one asset (its fleet row and whether it has a baseline)."""
+
+    asset_id: str
+    state: str | None
+    degree_percent: float | None
+    looseness_probability: float | None
+    latest_measured_at: dt.datetime
+    has_baseline: bool
+
+
+def asset_gauges(session: Session) -> list[AssetGauge]:
+    """Every asset's gauges, in one query of the fleet table (outer-joined to the baselines)."""
+    rows = session.execute(
+        select(
+            AssetRow.asset_id,
+            AssetRow.state,
+            AssetRow.degree_percent,
+            AssetRow.looseness_probability,
+            AssetRow.latest_measured_at,
+            BaselineRow.id.is_not(None),
+        )
+        .outerjoin(BaselineRow, BaselineRow.asset_id == AssetRow.asset_id)
+        .order_by(AssetRow.asset_id)
+    ).all()
+    return [AssetGauge(*row) for row in rows]

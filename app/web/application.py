@@ -81,6 +81,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     if added:
         log.info("indexed template banks found in the cache", extra={"banks": added})
     app.state.metrics.add_database_gauges(lambda: _counts(sessionmaker))
+    app.state.metrics.add_asset_gauges(lambda: _asset_gauges(sessionmaker))
     if settings.queue == "procrastinate":
         # several API nodes: each key's rate is one bucket in the database, not one per node
         from app.access.auth import SharedTokenBucket
@@ -181,6 +182,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     console.install(app)  # the engineers' console (/console; / redirects there)
     app.openapi = lambda: openapi.customise(app)  # type: ignore[method-assign]
     return app
+
+
+def _asset_gauges(sessionmaker: Any) -> list[Any]:
+    from app.persistence.repository import asset_gauges
+
+    try:
+        with sessionmaker() as session:
+            return asset_gauges(session)
+    except Exception:  # noqa: BLE001 - a scrape never fails the service
+        log.warning("the per-asset gauges could not be read", exc_info=True)
+        return []
 
 
 def _counts(sessionmaker: Any) -> tuple[dict[str, int], dict[str, int]]:

@@ -71,6 +71,11 @@ def test_health_ready_and_metrics(client, posted):
     assert 'planetscope_diagnoses{state="alarm"}' in text
     assert 'planetscope_template_cache_total{result="hit"}' in text
     assert "planetscope_jobs{" in text and "planetscope_simulation_seconds_total" in text
+    # the posted loose record: its asset's gauges, and its time from acceptance to outcome
+    assert 'planetscope_asset_state{asset_id="WTG-01"} 2.0' in text
+    assert 'planetscope_asset_looseness_probability{asset_id="WTG-01"}' in text
+    for phase in ("total", "queue", "compute"):
+        assert f'planetscope_diagnosis_duration_seconds_count{{outcome="done",phase="{phase}"}}' in text, phase
 
 
 def test_request_id_is_echoed_or_made(client):

@@ -55,6 +55,7 @@ def _result(asset: Asset, degree: float | None) -> dict[str, Any]:
             "interval_percent": [lo, (degree or 0.0) + 5.0],
             "causes": causes,
             "baseline": None,
+            "looseness": {"probability": asset.probability if asset.cause == "looseness" else 1 - asset.probability},
         },
         "features": {"rms": 1.0},
         "operating_point": {"speed_rpm": 12.0},
