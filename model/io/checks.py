@@ -37,6 +37,8 @@ class Parsed:
     fs_required_hint: str = ""  # how to supply fs when the file does not
     speed_rpm: np.ndarray | None = None
     tacho: np.ndarray | None = None
+    units: str | None = None  # the units the file names ("m/s2" or "g"), if it names them
+    units_source: str = ""  # where they came from, for messages
 
 
 def not_valid(fmt: str, reason: str, data: bytes | None = None) -> RecordError:

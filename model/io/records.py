@@ -3,7 +3,7 @@
 One function, :func:`read_record`, turns the raw bytes of a record (as
 received, e.g. the ``record`` part of ``POST /v1/diagnoses``) into a
 :class:`Record`: a 1-D float64 array of acceleration in m/s², its sampling
-rate [Hz], the channel used, and the SHA-256 of the bytes. Seven formats are
+rate [Hz], the channel used, and the SHA-256 of the bytes. Nine formats are
 read (:data:`SUPPORTED_FORMATS`):
 
 ``csv``
@@ -24,6 +24,12 @@ read (:data:`SUPPORTED_FORMATS`):
     Universal file, dataset 58 (function at nodal DOF), ASCII or binary.
 ``tdms``
     NI TDMS; a channel is named ``"group/channel"``.
+``hdf5``
+    HDF5; a channel is a dataset's path (``"group/name"``), its rate and units from its attributes
+    (:mod:`model.io.hdf`).
+``mat``
+    MATLAB v5 (scipy.io) or v7.3 (HDF5); a channel is a variable, the rate a scalar ``fs_hz`` or ``dt``
+    beside it, the units a string ``<channel>_units``.
 
 Every invalid input raises :class:`RecordError`, a :class:`ValueError` that
 names the offending field and says how to fix it. Nothing from a file is ever
@@ -44,6 +50,7 @@ import numpy as np
 
 from .binary import read_f32le, read_npy, read_wav
 from .checks import FS_RTOL, MAX_FS_HZ, TIME_STEP_RTOL, Parsed, RecordError, check_finite, check_fs_value
+from .hdf import read_hdf5, read_mat
 from .sniff import EXTENSIONS, SUPPORTED_FORMATS, detect_format
 from .tdms import read_tdms
 from .text import read_csv, read_json
@@ -126,6 +133,8 @@ _READERS: dict[str, Callable[[bytes, str | None], Parsed]] = {
     "json": read_json,
     "uff": read_uff,
     "tdms": read_tdms,
+    "hdf5": read_hdf5,
+    "mat": read_mat,
 }
 
 
@@ -187,9 +196,10 @@ def read_record(
     PCM wav samples are scaled by their full scale (int16 by 2**15, 24- and
     32-bit by 2**31, uint8 by 128 about 128): full scale is taken as 1 unit
     of ``units``; apply the sensor's sensitivity before uploading, or upload
-    float. Float wav samples are taken as they are. Units recorded inside a
-    file (tdms ``unit_string``, uff axis labels) are not read: ``units``
-    decides.
+    float. Float wav samples are taken as they are. Units recorded inside an
+    hdf5 or mat file are read and stand (``units`` may only confirm them: a
+    ``"g"`` given for a file in m/s² is refused); those of tdms
+    (``unit_string``) and uff (axis labels) are not read: ``units`` decides.
 
     Memory: beyond the bytes themselves, reading takes about the size of the
     float64 result plus one transient copy of it (text formats: the parsed
@@ -258,6 +268,14 @@ def read_record(
     else:
         fs = given_fs
 
+    if parsed.units is not None and parsed.units != units:
+        # the file names its units: they stand, unless the caller named the other one (not the default m/s2)
+        if units != "m/s2":
+            raise RecordError(
+                "units",
+                f'units="{units}" disagrees with {parsed.units} from {parsed.units_source}; omit units or correct it',
+            )
+        units = parsed.units
     if units == "g":
         if samples.flags.writeable and samples.flags.owndata:
             samples *= G0

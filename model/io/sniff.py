@@ -7,7 +7,7 @@ import re
 
 from ..errors import RecordError
 
-SUPPORTED_FORMATS = ("csv", "npy", "wav", "f32le", "json", "uff", "tdms")
+SUPPORTED_FORMATS = ("csv", "npy", "wav", "f32le", "json", "uff", "tdms", "hdf5", "mat")
 """Record formats :func:`model.io.records.read_record` reads."""
 
 #: File-name extensions that name a format (lower case, with the dot).
@@ -25,6 +25,10 @@ EXTENSIONS = {
     ".unv": "uff",
     ".uf": "uff",
     ".tdms": "tdms",
+    ".h5": "hdf5",
+    ".hdf5": "hdf5",
+    ".hdf": "hdf5",
+    ".mat": "mat",
 }
 
 
@@ -58,6 +62,10 @@ def sniff(data: bytes) -> str | None:
         return "wav"
     if head.startswith(b"TDSm"):
         return "tdms"
+    if head.startswith(b"\x89HDF\r\n\x1a\n"):
+        return "hdf5"
+    if head.startswith((b"MATLAB 5.0 MAT-file", b"MATLAB 7.3 MAT-file")):
+        return "mat"
     if UFF_LEAD.match(head):
         return "uff"
     text = looks_like_text(head)

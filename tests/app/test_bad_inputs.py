@@ -132,6 +132,25 @@ GOOD_NPY = _npy(GOOD)
 GOOD_F32 = GOOD.astype("<f4").tobytes()
 
 
+def _hdf5(**attrs) -> bytes:
+    """An HDF5 record as h5py writes it: dataset ``cms/ring`` of the good samples, with ``attrs``."""
+    import h5py
+
+    buf = io.BytesIO()
+    with h5py.File(buf, "w") as f:
+        f.create_dataset("cms/ring", data=GOOD).attrs.update(attrs)
+    return buf.getvalue()
+
+
+def _mat(**variables) -> bytes:
+    """A MATLAB v5 record as scipy.io writes it."""
+    from scipy.io import savemat
+
+    buf = io.BytesIO()
+    savemat(buf, {"ring": GOOD, **variables})
+    return buf.getvalue()
+
+
 def upload(data: bytes, filename: str = "r.npy", **meta) -> dict:
     merged = {**META, **meta}
     return {
@@ -177,6 +196,13 @@ UPLOADS = [
     ("json-truncated", upload(b'{"samples": [1, 2', "r.json"), 422, "record"),
     ("uff-garbage", upload(b"    -1\n    58\n this is not a dataset\n    -1\n", "r.uff"), 422, "record"),
     ("tdms-garbage", upload(b"TDSm" + b"\xff" * 200, "r.tdms"), 422, "record"),
+    ("hdf5-truncated", upload(_hdf5(fs_hz=FS_HZ)[:400], "r.h5", fs_hz=None), 422, "record"),
+    ("hdf5-no-such-channel", upload(_hdf5(fs_hz=FS_HZ), "r.h5", fs_hz=None, channel="cms/tower"), 422, "channel"),
+    ("hdf5-velocity", upload(_hdf5(fs_hz=FS_HZ, units="mm/s"), "r.h5", fs_hz=None), 422, "units"),
+    ("hdf5-rate-disagrees", upload(_hdf5(fs_hz=2560.0), "r.h5"), 422, "fs_hz"),
+    ("mat-garbage", upload(b"MATLAB 5.0 MAT-file" + b"\xff" * 200, "r.mat"), 422, "record"),
+    ("mat-no-rate", upload(_mat(), "r.mat", fs_hz=None), 422, "fs_hz"),
+    ("mat-g-told-m-s2-file", upload(_mat(fs=FS_HZ, ring_units="m/s^2"), "r.mat", fs_hz=None, units="g"), 422, "units"),
     ("tdms-truncated", upload(_tdms()[:300], "r.tdms", fs_hz=None), 422, "record"),
     ("zero-length", upload(b""), 422, "record"),
     ("unknown-format-name", upload(GOOD_NPY, format="mat"), 422, "format"),
@@ -445,3 +471,20 @@ def test_a_post_to_a_read_route_is_405_whatever_its_body(service):
     for path in ("/v1/assets", "/v1/gearboxes/presets", "/v1/jobs/job_x"):
         answer = service.post(path, content=b"x", headers={"content-type": "text/plain"})
         assert_problem(answer, 405, None)
+
+
+def test_an_hdf5_record_with_its_rate_and_units_is_diagnosed(service, record_bytes):
+    """The good side of the catalogue's HDF5 rows: a simulated 60 % loose record written by h5py, whose fs_hz
+    and units attributes stand (no fs_hz in the metadata)."""
+    import h5py
+
+    buf = io.BytesIO()
+    with h5py.File(buf, "w") as f:
+        f.create_dataset("cms/ring", data=record_bytes["samples_loose"]).attrs.update(
+            {"fs_hz": FS_HZ, "units": "m/s^2"}
+        )
+    answer = service.post("/v1/diagnoses", **upload(buf.getvalue(), "r.h5", fs_hz=None))
+    assert answer.status_code in (201, 202), answer.text
+    doc = service.get(f"/v1/diagnoses/{answer.json().get('diagnosis_id') or answer.json()['id']}").json()
+    assert doc["record"]["format"] == "hdf5" and doc["record"]["channel"] == "cms/ring"
+    assert doc["record"]["fs_hz"] == FS_HZ

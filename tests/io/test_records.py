@@ -244,6 +244,27 @@ def test_tdms_single_channel_without_increment(signal):
     assert record.channel == "g/acc" and record.fs_hz == FS
 
 
+def _hdf5_bytes(signal) -> bytes:
+    import io
+
+    import h5py
+
+    buf = io.BytesIO()
+    with h5py.File(buf, "w") as f:
+        f["a"] = signal
+    return buf.getvalue()
+
+
+def _mat_bytes(signal) -> bytes:
+    import io
+
+    from scipy.io import savemat
+
+    buf = io.BytesIO()
+    savemat(buf, {"a": signal})
+    return buf.getvalue()
+
+
 def test_detect_format_by_content(tmp_path, signal):
     samples = {
         "npy": npy_bytes(signal),
@@ -252,6 +273,8 @@ def test_detect_format_by_content(tmp_path, signal):
         "uff": uff_bytes(tmp_path, [dataset_58("a", signal, FS, False)], False),
         "json": json.dumps({"samples": [1.0, 2.0]}).encode(),
         "csv": b"time_s;acc\n0;1.5\n",
+        "hdf5": _hdf5_bytes(signal),
+        "mat": _mat_bytes(signal),
     }
     for fmt, data in samples.items():
         assert detect_format(data) == fmt
@@ -484,7 +507,7 @@ MALFORMED = [
     ),
     ("too-big", lambda p: _f32(_column(1024)), {"format": "f32le", "fs_hz": FS, "max_bytes": 1000}, "record"),
     ("unknown-units", lambda p: _f32(_column()), {"format": "f32le", "fs_hz": FS, "units": "mm/s"}, "units"),
-    ("unknown-format", lambda p: _f32(_column()), {"format": "mat", "fs_hz": FS}, "format"),
+    ("unknown-format", lambda p: _f32(_column()), {"format": "xlsx", "fs_hz": FS}, "format"),
     ("uff-without-58", _uff_without_58, {"filename": "r.uff", "fs_hz": FS}, "record"),
     (
         "uff-several-no-channel",

@@ -75,7 +75,7 @@ async def upload_metadata(
         ),
     ],
     format: Annotated[
-        str | None, Form(description="the record's format (csv, npy, wav, f32le, json, uff, tdms)")
+        str | None, Form(description="the record's format (csv, npy, wav, f32le, json, uff, tdms, hdf5, mat)")
     ] = None,
     channel: Annotated[str | None, Form(description="csv column or TDMS group/channel")] = None,
 ) -> DiagnosisMetadata:
@@ -132,7 +132,9 @@ async def post_diagnosis(
     answers: AnswersDep,
     principal: IngestKey,
     meta: Annotated[DiagnosisMetadata, Depends(upload_metadata)],
-    record: Annotated[UploadFile, File(description="the record file: csv, npy, wav, f32le, json, uff or tdms")],
+    record: Annotated[
+        UploadFile, File(description="the record file: csv, npy, wav, f32le, json, uff, tdms, hdf5 or mat")
+    ],
     idempotency_key: Annotated[str | None, Depends(idempotency_key_header)],
 ) -> Any:
     """Store a ring-gear record and diagnose it. The metadata and the record are checked before anything is
