@@ -283,7 +283,11 @@ def test_stateful_post_poll_cancel_chains_hold_the_properties(service):
         for r in op.get("responses", {}).values()
     )
     assert links >= 10, "the OpenAPI document lost its links (app/web/openapi.py LINKS)"
-    Machine = SCHEMA.as_state_machine()
+    # POST /v1/assets/{asset_id}/events answers 201 the first time and 200 for the same event again, so which of
+    # its bundles fills depends on what earlier test cases of the run posted: Hypothesis replays a choice
+    # sequence and meets another bundle (FlakyStrategyDefinition, seen once in CI). Its chains end there (no
+    # operation takes an event id); the stateless phases above and tests/app/test_asset_events.py cover it.
+    Machine = SCHEMA.exclude(method="POST", path="/v1/assets/{asset_id}/events").as_state_machine()
 
     class Workflow(Machine):  # type: ignore[misc, valid-type]
         def get_call_kwargs(self, case: Any) -> dict[str, Any]:
