@@ -272,16 +272,17 @@ _SHELF = signal.bilinear([1 / (2 * np.pi * 200), 1], [1 / (2 * np.pi * 2000), 1]
 #: the features cancel by construction (the fault lines are read against the planet-pass lines, the bands as
 #: ratios of neighbours): 3 points, three times the largest shift measured (1 point on the 35 % and 65 %
 #: records, two noise seeds each; the degree grid is 0.5 point), and 0.2 of probability. The shelf tips the mesh
-#: bands the every-planet and load-sharing families read against each other, which nothing cancels: what must
-#: be true of it is what the answer claims, that the degree it reads lies within the reference's own 90 %
-#: interval and the reference's within its (None: no tolerance of its own), and that a decided looseness stays
-#: the more probable side of 0.5.
+#: bands the every-planet and load-sharing families read against each other, which nothing cancels: 10 points
+#: and 0.25 of probability (measured on 2026-12-24: 2.0 and 4.5 points, 0.11 and 0.21 on the 35 % and 65 %
+#: records; earlier estimators up to 7.5 points and 0.20), and beyond that what the
+#: answer claims: the degree it reads lies within the reference's own 90 % interval and the reference's within
+#: its, and a decided looseness stays the more probable side of 0.5.
 _PATHS = {
     "gain 0.3": (lambda x: 0.3 * x, 3.0, 0.2),
     "tilt x2": (lambda x: _log_tilt(x, 2.0), 3.0, 0.2),
     "tilt x1/2": (lambda x: _log_tilt(x, 0.5), 3.0, 0.2),
     "gain 0.3, tilt x2": (lambda x: 0.3 * _log_tilt(x, 2.0), 3.0, 0.2),
-    "shelf +20 dB": (lambda x: signal.lfilter(*_SHELF, x), None, None),
+    "shelf +20 dB": (lambda x: signal.lfilter(*_SHELF, x), 10.0, 0.25),
 }
 
 
@@ -290,7 +291,7 @@ def test_gain_and_a_tilted_path_do_not_move_the_verdict(records, bank_12rpm, nam
     """The same vibration heard through another sensor gain or transfer path, with the sensor's own noise added
     after the path at one absolute level (30 dB below the unit-gain record: the gain of 0.3 puts its SNR at
     19.5 dB, so the scale does not cancel): the looseness probability and its degree move by less than each
-    path's tolerances in _PATHS (the shelf: each degree within the other's 90 % interval), and the state stays the
+    path's tolerances in _PATHS (the shelf also: each degree within the other's 90 % interval), and the state stays the
     reference's whenever the reference decided it (the shelf: one step lower at most, never normal).
 
     The state is the threshold class of the degree posterior's median, which jumps when the looseness
@@ -316,7 +317,9 @@ def test_gain_and_a_tilted_path_do_not_move_the_verdict(records, bank_12rpm, nam
         sev = _severity(heard(through(x)), bank_12rpm)
         loose = _cause(sev, "looseness")
         degree = loose["parameter"]["degree_percent"]
-        if tolerance is None:  # the shelf: within each other's stated uncertainty
+        assert abs(loose["probability"] - p_ref) < p_tolerance, (path, loose["probability"], p_ref)
+        assert degree == pytest.approx(degree_ref, abs=tolerance), path
+        if path.startswith("shelf"):  # and within each other's stated uncertainty; a state one step lower at most
             lo, hi = loose["parameter"]["interval_percent"]
             assert interval_ref[0] <= degree <= interval_ref[1] and lo <= degree_ref <= hi, (path, degree, degree_ref)
             if decided:
@@ -324,8 +327,6 @@ def test_gain_and_a_tilted_path_do_not_move_the_verdict(records, bank_12rpm, nam
                 assert 0 <= order.index(reference.state) - order.index(sev.state) <= 1, (path, sev.state)
                 assert sev.state != "normal", path
             continue
-        assert abs(loose["probability"] - p_ref) < p_tolerance, (path, loose["probability"], p_ref)
-        assert degree == pytest.approx(degree_ref, abs=tolerance), path
         if decided:
             assert sev.state == reference.state, (path, sev.state, reference.state)
             assert sev.degree_percent == pytest.approx(reference.degree_percent, abs=tolerance), path
