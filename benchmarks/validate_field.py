@@ -1734,10 +1734,11 @@ built this run: {built_text}){reused_text}.{timing}
 The seeds are split (benchmarks/seeds.py): the **tuning** split holds the seeds the estimator's constants were
 measured on (20261216, 7, 11, 12); the **held-out** split's seeds were drawn for issue #22 and no constant was
 ever set on them: its goals are the validation's, the tuning split's are a development aid beside them.
-No constant, rule or tolerance of the estimator this report judges was chosen on either split's figures: issue
-#22's changes (the speed prior and its 3σ contradiction, the quality thresholds, the state under a poor fit, the
-headline degree, the 4-turn floor) were set on the tests' own simulator records, and the one rule weighed on this
-run's rows afterwards (a poor fit read as normal) was not adopted.
+No constant, rule or tolerance of the estimator was chosen on the held-out split. The constants named above
+were measured on the tuning split's seeds, which is why it is one; issue #22's changes (the speed prior and its
+3σ contradiction, the quality thresholds, the state under a poor fit, the headline degree, the 4-turn floor)
+were set on the tests' own simulator records, not on this report's rows of either split, and the one rule
+weighed on this run's rows afterwards (a poor fit read as normal) was not adopted.
 {"This is a `--quick` run: a few records per kind, the intervals too wide to show any goal." if quick else ""}
 
 The templates are the nominal gearbox's (ideal: docs/model.md §12 with every error zero). Every record of the
