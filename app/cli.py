@@ -816,23 +816,28 @@ def _cmd_baseline_set(args: argparse.Namespace) -> int:
 
 def _cmd_events_add(args: argparse.Namespace) -> int:
     """Record an asset event in the service's database, as ``POST /v1/assets/{asset_id}/events`` does."""
-    import datetime as dt
     import re
 
-    from app.core.times import parse_time
+    from pydantic import ValidationError
+
+    from app.core.times import in_the_future, parse_time
     from app.persistence import repository as repo
     from app.web.documents import event_document
-    from app.web.schemas import ASSET_PATTERN
+    from app.web.schemas import ASSET_PATTERN, AssetEventRequest
 
     if not re.fullmatch(ASSET_PATTERN, args.asset):
         print(f"error: ASSET: {args.asset!r} is not an asset id (letters, digits, . _ -)", file=sys.stderr)
         return EXIT_BAD_INPUT
-    if args.note is not None and len(args.note) > 500:
-        print(f"error: --note: at most 500 characters, got {len(args.note)}", file=sys.stderr)
-        return EXIT_BAD_INPUT
     at = parse_time(args.at, "--at")
-    if at > dt.datetime.now(dt.UTC) + dt.timedelta(seconds=settings().clock_skew_s):
-        print(f"error: --at: {args.at} is in the future", file=sys.stderr)
+    try:  # the route's own body: its type, its note's length
+        AssetEventRequest(type=args.type, at=at, note=args.note)
+    except ValidationError as exc:
+        error = exc.errors()[0]
+        print(f"error: --{error['loc'][0]}: {error['msg']}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    late = in_the_future(at, settings().clock_skew_s)
+    if late is not None:
+        print(f"error: --at: {late}", file=sys.stderr)
         return EXIT_BAD_INPUT
     sessions, engine = _database()
     try:

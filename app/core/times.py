@@ -42,6 +42,14 @@ def why_not(value: dt.datetime) -> str | None:
     return None
 
 
+def in_the_future(value: dt.datetime, skew_s: float) -> str | None:
+    """Why ``value`` is too late to be a measurement (later than now plus ``skew_s`` [s] of clock skew), or None."""
+    now = dt.datetime.now(dt.UTC)
+    if value > now + dt.timedelta(seconds=skew_s):
+        return f"{value.isoformat()} is in the future (now {now.isoformat(timespec='seconds')})"
+    return None
+
+
 def _in_span(value: dt.datetime) -> dt.datetime:
     reason = why_not(value)
     if reason is not None:

@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, RootModel, ValidationInfo, create_model, field_validator
 from pydantic_core import PydanticCustomError
 
-from app.core.times import ServiceTime
+from app.core.times import ServiceTime, in_the_future
 
 ASSET_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}$"
 
@@ -129,13 +129,9 @@ class DiagnosisMetadata(Strict):
         """No later than now plus the clock skew the service allows (``context={"clock_skew_s": s}``; a model
         validated without that context, e.g. a stored one read back, is not held to the clock)."""
         skew = (info.context or {}).get("clock_skew_s")
-        now = dt.datetime.now(dt.UTC)
-        if skew is not None and value > now + dt.timedelta(seconds=skew):
-            raise PydanticCustomError(
-                "value_error",
-                "{at} is in the future (now {now})",
-                {"at": value.isoformat(), "now": now.isoformat(timespec="seconds")},
-            )
+        why = None if skew is None else in_the_future(value, skew)
+        if why is not None:
+            raise PydanticCustomError("value_error", "{why}", {"why": why})
         return value
 
     @field_validator("alarm_percent")

@@ -15,7 +15,7 @@ from pydantic import StringConstraints
 
 from app.access.auth import Principal
 from app.core.problems import Problem, field_problem
-from app.core.times import ServiceTime
+from app.core.times import ServiceTime, in_the_future
 from app.jobs.baselines import BaselineProblem, baseline_document, make_baseline
 from app.persistence import repository as repo
 from app.web.deps import AnyKey, DatabaseDep, ReadKey, SettingsDep
@@ -315,11 +315,9 @@ async def post_event(
 ) -> AssetEvent:
     """Record an event of the asset; the same asset, type and time is the same event (200 when repeated)."""
     _may_change_asset(principal, asset_id, "record its events")
-    now = dt.datetime.now(dt.UTC)
-    if body.at > now + dt.timedelta(seconds=settings.clock_skew_s):
-        raise field_problem(
-            "at", f"{body.at.isoformat()} is in the future (now {now.isoformat(timespec='seconds')})", prefix=("body",)
-        )
+    late = in_the_future(body.at, settings.clock_skew_s)
+    if late is not None:
+        raise field_problem("at", late, prefix=("body",))
     try:
         row, created = await db.write(repo.add_event, asset_id, body.type, body.at, body.note, principal.name)
     except repo.EventConflict as exc:
