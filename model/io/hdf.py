@@ -147,9 +147,11 @@ def _h5_text(dataset: Any) -> str | None:
     """A MATLAB v7.3 char array (uint16 codes) or an HDF5 string dataset as text, else None."""
     klass = dataset.attrs.get("MATLAB_class")
     klass = klass.decode() if isinstance(klass, bytes) else klass
-    value = dataset[()]
     if klass == "char":
-        return "".join(chr(int(c)) for c in np.asarray(value).reshape(-1))
+        return "".join(chr(int(c)) for c in np.asarray(dataset[()]).reshape(-1))
+    if dataset.dtype.kind not in "SOU":
+        return None  # numbers: read once, as a channel or a scalar
+    value = dataset[()]
     if isinstance(value, bytes | str):
         return value.decode() if isinstance(value, bytes) else value
     return None
@@ -178,7 +180,7 @@ def _read_h5(fmt: str, data: bytes, channel: str | None) -> Parsed:
                 if not isinstance(obj, h5py.Dataset):
                     continue
                 text = _h5_text(obj) if obj.dtype.kind in "uiSOU" and obj.size < 4096 else None
-                if text is not None and (obj.attrs.get("MATLAB_class") is not None or obj.dtype.kind in "SOU"):
+                if text is not None:
                     texts[path] = text
                     continue
                 if obj.ndim == 0 or obj.size == 1:
