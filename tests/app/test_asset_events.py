@@ -95,7 +95,7 @@ def test_who_may_record_and_read_events(keyed):
     assert _post(keyed, EVENT, key="other").status_code == 403  # another asset
     assert keyed.get("/v1/assets/WTG-07/events", headers=keyed.keys["other"]).status_code == 403
     assert keyed.post("/v1/assets/WTG-07/events", json=EVENT).status_code == 401
-    assert _post(keyed, EVENT, key="admin", asset="bad id").status_code in (404, 422)
+    assert _post(keyed, EVENT, key="admin", asset="bad id").status_code == 422  # the path pattern of an asset id
 
 
 def test_planetscope_events_add_and_list(tmp_path, monkeypatch, capsys):
