@@ -672,6 +672,10 @@ class CausePosterior:
     #: the mixture over the modelled causes alone (``unexplained`` left out, the rest renormalised): what the
     #: evidence for looseness says, given that the record is one the model describes
     modelled_degree_posterior: np.ndarray | None = None
+    #: log p(record | degree) on ``degree_grid`` (Eq. 112): at 0 the benign families' evidence, above it the
+    #: looseness families' likelihood at that degree (nuisances marginalised under their priors), mixed by their
+    #: priors; −inf where no family reaches. What a record tells a filter over the degree, free of the prior
+    degree_log_likelihood: np.ndarray | None = None
 
     def probability(self, family: str) -> float:
         fam = self.families.get(family)
@@ -774,6 +778,7 @@ def posterior(
         if score > best_value:
             best_overall, best_value = name, score
     goodness = _goodness(obs, per_power, best_overall, results[best_overall].best) if best_overall else {}
+    degree_ll = _degree_log_likelihood(joint, per_power[0], results, priors, degree_grid)
     total_nuisance = eta_post.sum()
     # the non-loose families' mass at 0 %: with the broad model's (every cause), and without it (the modelled
     # causes, each term computed on its own so that a record the broad model takes at P ≈ 1 keeps its digits)
@@ -790,7 +795,51 @@ def posterior(
         eta_posterior=eta_post / max(total_nuisance, 1e-300),
         etas=etas,
         goodness=goodness,
+        degree_log_likelihood=degree_ll,
     )
+
+
+def _degree_log_likelihood(
+    joint: dict[str, np.ndarray],
+    grids: dict[str, tuple[FamilyGrid, np.ndarray]],
+    results: dict[str, FamilyPosterior],
+    priors: dict[str, float],
+    degree_grid: np.ndarray,
+) -> np.ndarray:
+    """log p(record | d) on ``degree_grid`` [%] (docs/model.md Eq. 112).
+
+    d = 0: the benign families' evidence mixed by their priors. d > 0: each looseness family's likelihood at
+    degree d, L_f(d) = Σ_{g: d_g = d} Z_g / Σ_{g: d_g = d} π_g (its points at that degree, nuisances η, power,
+    ripple, asymmetry and degree scale integrated under their priors), interpolated linearly in log between the
+    family's degree points, and mixed over the families by their priors (−inf below a family's first point).
+    ``unexplained`` is left out here: the caller decides how a record no family fits counts."""
+    benign = [n for n in ("healthy", "load_sharing", "torque_ripple") if n in results and n in priors]
+    loose = [n for n in LOOSENESS_FAMILIES if n in joint]
+    out = np.full(degree_grid.size, -np.inf)
+    if benign:
+        w = np.array([priors[n] for n in benign])
+        out[0] = float(_logsumexp(np.log(w / w.sum()) + np.array([results[n].log_evidence for n in benign])))
+    if not loose:
+        return out
+    q = np.array([priors[n] for n in loose])
+    per_family = []
+    for name in loose:
+        stack = joint[name]  # (power, G, E): log likelihood + log prior of each point
+        grid = grids[name][0]
+        values, inverse = np.unique(grid.parameter, return_inverse=True)
+        top = float(stack.max())
+        num = np.bincount(inverse, weights=np.exp(stack - top).sum(axis=(0, 2)), minlength=values.size)
+        den = np.bincount(inverse, weights=np.exp(grid.log_prior), minlength=values.size)
+        with np.errstate(divide="ignore"):
+            ll = top + np.log(num) - np.log(den)
+        at = degree_grid[1:]
+        inside = (at >= values[0] - 1e-9) & (at <= values[-1] + 1e-9)
+        f = np.full(at.size, -np.inf)
+        f[inside] = np.interp(at[inside], values, ll) if values.size > 1 else ll[0]
+        per_family.append(f)
+    with np.errstate(divide="ignore"):
+        out[1:] = _logsumexp(np.log(q / q.sum())[:, None] + np.stack(per_family), axis=0)
+    return out
 
 
 def _goodness(obs: Observation, per_power: list, family: str, best: dict[str, Any]) -> dict[str, Any]:

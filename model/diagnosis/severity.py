@@ -478,6 +478,24 @@ def _over_turns(posts: Sequence[CausePosterior], priors: dict[str, float]) -> tu
     return combined, weight
 
 
+def change_likelihood(posts: Sequence[CausePosterior]) -> dict[str, Any]:
+    """The change's likelihood of each degree, for the asset's condition (Eq. 112): log p(change | d) on the
+    degree grid, the N candidate turns equally probable (their likelihoods averaged), and the broad model's log
+    evidence on the same scale; shifted so that the largest of them is 0, and rounded to 1e-6 (a stored answer
+    reads back to the same digits)."""
+    lls = np.stack([p.degree_log_likelihood for p in posts])
+    with np.errstate(divide="ignore"):
+        ll = special.logsumexp(lls, axis=0) - math.log(len(posts))
+    broad = float(special.logsumexp([p.families["unexplained"].log_evidence for p in posts]) - math.log(len(posts)))
+    top = max(float(np.max(ll[np.isfinite(ll)])), broad)
+    grid = posts[0].degree_grid
+    return {
+        "degree_percent": [float(round(g, 3)) for g in grid],
+        "log": [round(float(v - top), 6) if np.isfinite(v) else None for v in ll],
+        "unexplained_log": round(broad - top, 6),
+    }
+
+
 def compare_with_baseline(
     analysis: Analysis,
     obs: Observation,
@@ -543,6 +561,7 @@ def compare_with_baseline(
     templates = _banks_templates(changes[0], banks)
     posts = [posterior(c, templates, priors=CHANGE_PRIOR, relative_bands=True) for c in changes]
     post, turns = _over_turns(posts, CHANGE_PRIOR)
+    likelihood = change_likelihood(posts)
     grid, mix = post.degree_grid, post.degree_posterior
     median = weighted_median(grid, mix)
     lo, hi = highest_density_interval(grid, mix, INTERVAL_PROBABILITY)
@@ -573,6 +592,7 @@ def compare_with_baseline(
         change_causes=causes,
         looseness_probability=post.looseness_probability,
         turn_probabilities=turns.tolist(),
+        likelihood=likelihood,
         _grid=grid,
         _posterior=mix,
     )

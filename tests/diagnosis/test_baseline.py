@@ -112,6 +112,23 @@ def test_looseness_on_an_asymmetric_turbine_is_found_by_its_change(turbine, bank
     assert any("baseline" in sentence for sentence in sev.evidence)
 
 
+def test_a_change_carries_its_likelihood_of_each_degree(turbine, bank_12rpm):
+    """What the asset's condition fuses (Eq. 112): the later healthy record's change is most likely at 0 %; the
+    20 % loose one's at a degree within 8 points of 20 %, where 0 % is e⁵ times less likely at least; both on
+    the answer's degree grid, the broad model's evidence beside them."""
+    classes = bl.build(_readings(turbine["base"]), 3)
+    for name, peak in (("later", 0.0), ("loose20", 20.0)):
+        _, analysis = turbine[name]
+        lk = estimate_severity(analysis, bank_12rpm, baseline=_baseline_doc(classes)).baseline["likelihood"]
+        grid = np.array(lk["degree_percent"])
+        ll = np.array([-np.inf if v is None else v for v in lk["log"]])
+        assert grid[0] == 0.0 and grid.size == ll.size and np.all(np.diff(grid) > 0)
+        assert max(ll.max(), lk["unexplained_log"]) == 0.0
+        assert grid[int(np.argmax(ll))] == pytest.approx(peak, abs=8.0)
+        if peak:
+            assert ll[0] < ll.max() - 5.0
+
+
 def test_a_class_the_baseline_does_not_cover_is_said(turbine, bank_12rpm):
     """A record at half power against a baseline of rated-power records: not covered, the reason names the
     classes it covers, and the verdict is the single-record one."""

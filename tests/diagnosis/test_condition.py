@@ -1,0 +1,152 @@
+"""The asset's condition fused over its records (model/diagnosis/condition.py, docs/model.md § 8.5).
+
+The records here are readings of change with a Gaussian likelihood of 12 points about a reading drawn about the
+true degree: the per-record spread the field validation measured against each turbine's own baseline (the
+change's MAE 11–15 points, docs/validation-field.md). Eight records a day, as a SCADA integration posts them.
+What is asserted is what an operator reads: the state, when it rose, the degree with its interval.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from model.diagnosis import condition as c
+
+GRID = np.arange(0.0, 100.0 + 1e-9, 0.5)
+DAY = 86400.0
+SPREAD = 12.0
+
+
+def _evidence(t_days: float, true: float, rng: np.random.Generator, i: int, spread: float = SPREAD) -> c.Evidence:
+    centre = true + rng.normal(0.0, spread)
+    return c.Evidence(
+        at_s=t_days * DAY,
+        diagnosis_id=f"d{i:05d}",
+        degree_percent=GRID,
+        log_likelihood=-0.5 * ((GRID - centre) / spread) ** 2,
+        unexplained_log_evidence=-6.0,
+    )
+
+
+def _path(onset_day: float, rate: float):
+    return lambda t: 0.0 if t < onset_day else min(rate * (t - onset_day), 100.0)
+
+
+def _stream(days: float, path, seed: int, per_day: int = 8) -> list[c.Evidence]:
+    rng = np.random.default_rng(seed)
+    return [_evidence(t, path(t), rng, i) for i, t in enumerate(np.arange(0.0, days, 1.0 / per_day))]
+
+
+def _first(cond: c.Condition, state: str) -> float | None:
+    import datetime as dt
+
+    for h in cond.history:
+        if h["to"] == state or (state == "watch" and h["to"] == "alarm"):
+            return dt.datetime.fromisoformat(h["at"].replace("Z", "+00:00")).timestamp() / DAY
+    return None
+
+
+def test_no_record_yet_is_learning():
+    cond = c.fuse([], learning={"records_needed": 5})
+    assert cond.state == "learning" and cond.degree_percent is None
+    assert cond.quality["learning"] == {"records_needed": 5}
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_a_healthy_year_stays_normal(seed):
+    """A year of healthy records, each with a 12-point spread: never watch, and P(looseness) stays at its prior."""
+    cond = c.fuse(_stream(365.0, _path(1e9, 0.0), seed))
+    assert cond.state == "normal" and cond.history == []
+    assert cond.degree_percent == 0.0
+    assert cond.looseness_probability < 0.05
+    assert cond.since is None and cond.projected_alarm_at is None
+
+
+@pytest.mark.parametrize("rate", [0.3, 1.0, 3.0])
+def test_a_growing_fit_is_watch_by_20_and_alarm_by_50_within_a_week(rate):
+    """Onset at day 60 growing at ``rate`` %/day: watch no later than 7 days after the true degree reaches 20 %,
+    alarm no later than 7 days after it reaches 50 %, and neither before the onset."""
+    onset = 60.0
+    cond = c.fuse(_stream(onset + 60.0 / rate + 10.0, _path(onset, rate), 5))
+    watch, alarm = _first(cond, "watch"), _first(cond, "alarm")
+    assert watch is not None and onset < watch <= onset + 20.0 / rate + 7.0
+    assert alarm is not None and onset < alarm <= onset + 50.0 / rate + 7.0
+    assert cond.state == "alarm"
+
+
+def test_the_degree_its_interval_growth_and_projection_follow_the_path():
+    """Onset at day 30, 1 %/day, read at day 60 (true 30 %), ten draws: the fused degree's MAE within 3 points;
+    its 90 % interval covering the truth in at least 6 of 10 (measured 7: the growth grid's 6.7 % steps make
+    the narrow intervals of independent records a little short; the field's correlated records are the fleet
+    validation's); the growth's interval covering 30 %/30 d and the projected alarm (day 80) within 10 days."""
+    errors, covered = [], 0
+    for seed in range(10):
+        cond = c.fuse(_stream(60.0, _path(30.0, 1.0), seed))
+        errors.append(abs(cond.degree_percent - 30.0))
+        lo, hi = cond.interval_percent
+        covered += lo <= 30.0 <= hi
+        assert hi - lo < 15.0
+        assert cond.looseness_probability > 0.99
+        glo, ghi = cond.growth_interval_percent_per_30d
+        assert glo <= 30.0 * 1.07 and ghi >= 30.0 / 1.07
+        assert abs(cond.projected_alarm_at / DAY - 80.0) <= 10.0
+        assert cond.projected_alarm_interval[0] <= cond.projected_alarm_at <= cond.projected_alarm_interval[1]
+        assert abs(cond.onset_at / DAY - 30.0) <= 5.0
+    assert np.mean(errors) <= 3.0
+    assert covered >= 6
+
+
+def test_one_wild_record_neither_raises_nor_clears_the_state():
+    """A healthy stream with one record that reads 80 % (a bad day) stays normal; a watch stream with one record
+    that reads 0 % stays watch."""
+    healthy = _stream(30.0, _path(1e9, 0.0), 11)
+    wild = c.Evidence(15.01 * DAY, "wild", GRID, -0.5 * ((GRID - 80.0) / SPREAD) ** 2, -6.0)
+    assert c.fuse([*healthy, wild]).state == "normal"
+    loose = _stream(60.0, _path(0.0, 0.5), 12)
+    clear = c.Evidence(59.99 * DAY, "clear", GRID, -0.5 * (GRID / SPREAD) ** 2, -6.0)
+    assert c.fuse(loose).state == c.fuse([*loose, clear]).state == "watch"
+
+
+def test_a_record_no_cause_fits_moves_nothing():
+    """A record whose broad-model evidence dwarfs every degree's (it is unexplained) leaves the condition as it
+    was, to a hair."""
+    base = _stream(20.0, _path(1e9, 0.0), 13)
+    odd = c.Evidence(19.9 * DAY, "odd", GRID, -0.5 * ((GRID - 90.0) / 3.0) ** 2, 60.0)
+    a, b = c.fuse(base), c.fuse([*base, odd])
+    assert a.state == b.state == "normal"
+    assert b.looseness_probability == pytest.approx(a.looseness_probability, abs=1e-6)
+
+
+def test_any_arrival_order_twice_over_gives_the_same_condition():
+    """The records shuffled, and some twice: the same answer, to the last digit."""
+    records = _stream(90.0, _path(40.0, 0.8), 17)
+    shuffled = list(records)
+    np.random.default_rng(0).shuffle(shuffled)
+    shuffled += shuffled[:50]
+    assert c.fuse(shuffled).as_dict() == c.fuse(records).as_dict()
+
+
+def test_records_before_the_episode_do_not_count():
+    """A maintenance event at day 50 (the episode's start): a fit loose before it does not carry over."""
+    records = _stream(50.0, _path(10.0, 1.0), 19) + _stream(80.0, _path(1e9, 0.0), 20)[400:]
+    assert [h["to"] for h in c.fuse(records[:400]).history] == ["watch"]
+    after = c.fuse(records, episode_start_s=50.0 * DAY)
+    assert after.state == "normal" and after.history == [] and after.records == len(records) - 400
+
+
+def test_bad_records_are_not_evidence():
+    records = _stream(30.0, _path(1e9, 0.0), 23)
+    bad = [
+        c.Evidence(e.at_s + 1.0, e.diagnosis_id + "b", GRID, -0.5 * ((GRID - 70.0) / 5.0) ** 2, quality="bad")
+        for e in records[-40:]
+    ]
+    cond = c.fuse([*records, *bad])
+    assert cond.state == "normal" and cond.records == len(records)
+
+
+def test_the_evidence_quality_says_when_records_are_few():
+    cond = c.fuse(_stream(30.0, _path(1e9, 0.0), 29, per_day=1))
+    assert cond.quality["level"] == "uncertain" and "few_recent_records" in cond.quality["reasons"]
+    cond = c.fuse(_stream(30.0, _path(1e9, 0.0), 29, per_day=8))
+    assert cond.quality["level"] == "good"
