@@ -483,7 +483,7 @@ def change_likelihood(posts: Sequence[CausePosterior]) -> dict[str, Any]:
     degree grid, the N candidate turns equally probable (their likelihoods averaged), and the broad model's log
     evidence on the same scale; shifted so that the largest of them is 0, and rounded to 1e-6 (a stored answer
     reads back to the same digits)."""
-    lls = np.stack([p.degree_log_likelihood for p in posts])
+    lls = np.stack([p.degree_log_likelihood for p in posts if p.degree_log_likelihood is not None])
     with np.errstate(divide="ignore"):
         ll = special.logsumexp(lls, axis=0) - math.log(len(posts))
     broad = float(special.logsumexp([p.families["unexplained"].log_evidence for p in posts]) - math.log(len(posts)))
