@@ -874,6 +874,30 @@ def _cmd_events_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_asset_show(args: argparse.Namespace) -> int:
+    """Print an asset's fleet row and its fused condition (``GET /v1/assets`` item and
+    ``GET /v1/assets/{asset_id}/condition``) as JSON; exit 2 naming the asset when it has no diagnosis."""
+    from app.persistence import conditions
+    from app.persistence import repository as repo
+    from app.web.documents import asset_summary, condition_document
+
+    sessions, engine = _database()
+    try:
+        with sessions() as session:
+            row = repo.get_asset(session, args.asset)
+            if row is None:
+                print(f"error: asset {args.asset!r} has no diagnoses", file=sys.stderr)
+                return 2
+            base = repo.get_baseline(session, args.asset)
+            doc = row.condition if row.condition is not None else conditions.compute(session, args.asset)
+            summary = asset_summary(row, base.id if base is not None else None)
+            summary["condition"] = condition_document(args.asset, doc)
+            print(json.dumps(jsonable(summary), indent=2))
+    finally:
+        engine.dispose()
+    return 0
+
+
 def _cmd_baseline_show(args: argparse.Namespace) -> int:
     from app.jobs.baselines import baseline_document
     from app.persistence import repository as repo
@@ -1207,6 +1231,16 @@ def build_parser() -> argparse.ArgumentParser:
     bclear = bsub.add_parser("clear", help="remove the baseline")
     bclear.add_argument("asset")
     bclear.set_defaults(func=_cmd_baseline_clear)
+    asset = sub.add_parser(
+        "asset",
+        help="one asset's fleet row and fused condition in the service's database",
+        description="Show an asset as GET /v1/assets and GET /v1/assets/{asset_id}/condition do. Works on the "
+        "database of PLANETSCOPE_DATA_DIR / PLANETSCOPE_DATABASE_URL.",
+    )
+    asub = asset.add_subparsers(dest="asset_command", required=True)
+    ashow = asub.add_parser("show", help="the asset's latest diagnosis summary and its condition (JSON)")
+    ashow.add_argument("asset", help="the asset id")
+    ashow.set_defaults(func=_cmd_asset_show)
     events = sub.add_parser(
         "events",
         help="what was done to an asset (maintenance, a replaced bearing or sensor) in the service's database",

@@ -178,6 +178,9 @@ def _note_assets(session: Session, _flush_context: Any) -> None:
     """After each flush: the assets whose diagnoses it inserted, changed or deleted (an asset id changed: both)."""
     from sqlalchemy import inspect
 
+    from app.persistence import conditions
+
+    conditions.note_changes(session)
     noted = _noted(session)
     for obj in (*session.new, *session.dirty, *session.deleted):
         if isinstance(obj, DiagnosisRow):
@@ -191,12 +194,18 @@ def _refresh_noted(session: Session) -> None:
     Not at the release of a savepoint (``begin_nested``, which fires this event too): the outermost commit does
     it, so that a savepoint rolled back cannot take with it the refresh of what the transaction wrote before
     it. Nor is anything forgotten at a rollback: an asset noted in vain is only recomputed as it is."""
+    from app.persistence import conditions
+
     if session.in_nested_transaction():
         return
     session.flush()
-    assets = session.info.pop(_NOTED, None)
-    if assets:
-        refresh_assets(session, assets)
+    assets = session.info.pop(_NOTED, None) or set()
+    # the evidence first (rows of its own diagnoses), then every lock-taking refresh last
+    changed = conditions.write_noted(session)
+    if assets or changed:
+        refresh_assets(session, assets | changed)
+    if changed:
+        conditions.refresh_conditions(session, changed)
 
 
 def keep_assets(maker: sessionmaker) -> sessionmaker:

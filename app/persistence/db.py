@@ -136,6 +136,10 @@ class AssetRow(Base):
     cause_probability: Mapped[float | None] = mapped_column(Float)
     #: P(looseness) of the latest done diagnosis (its ``severity.looseness.probability``)
     looseness_probability: Mapped[float | None] = mapped_column(Float, nullable=True)
+    #: the asset's condition fused over its records (model.diagnosis.condition; app.persistence.conditions) and
+    #: its state: learning, normal, watch or alarm
+    condition: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    condition_state: Mapped[str | None] = mapped_column(String(16), nullable=True)
     __table_args__ = (
         Index("ix_assets_severity", "state_rank", "degree_rank", "asset_id"),
         Index("ix_assets_degree", "degree_rank", "state_rank", "asset_id"),
@@ -249,6 +253,25 @@ class AssetEventRow(Base):
         UniqueConstraint("asset_id", "type", "at", name="uq_asset_events"),
         Index("ix_asset_events_asset_at", "asset_id", "at"),
     )
+
+
+class ConditionEvidenceRow(Base):
+    """What one done diagnosis tells the asset's condition: its change since the baseline it was judged against,
+    as a likelihood of each degree (``severity.baseline.likelihood``, Eq. 112 of docs/model.md). Derived from the
+    diagnosis's result in the transaction that writes it (:mod:`app.persistence.conditions`); a narrow row, so
+    that the condition reads a year of an asset's records without their results."""
+
+    __tablename__ = "condition_evidence"
+    diagnosis_id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    asset_id: Mapped[str] = mapped_column(String(64))
+    measured_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    baseline_id: Mapped[str] = mapped_column(String(40))
+    quality: Mapped[str] = mapped_column(String(16))
+    #: the degree grid's step [%] (it starts at 0) and the log likelihood at each point (null: no family reaches)
+    degree_step: Mapped[float] = mapped_column(Float)
+    log_likelihood: Mapped[list] = mapped_column(JSON)
+    unexplained_log: Mapped[float] = mapped_column(Float)
+    __table_args__ = (Index("ix_condition_evidence_asset", "asset_id", "measured_at"),)
 
 
 class RetiredBaselineRow(Base):

@@ -584,6 +584,11 @@ def list_template_sets(
     return page(list(rows), limit, lambda r: {"t": r.id})
 
 
+def get_asset(session: Session, asset_id: str) -> AssetRow | None:
+    """The asset's fleet row (its latest diagnosis's summary and its fused condition), or None."""
+    return session.get(AssetRow, asset_id)
+
+
 # ------------------------------------------------------------------ baselines
 def get_baseline(session: Session, asset_id: str) -> BaselineRow | None:
     return session.scalars(select(BaselineRow).where(BaselineRow.asset_id == asset_id)).first()

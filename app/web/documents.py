@@ -84,7 +84,23 @@ def asset_summary(row: AssetRow, baseline_id: str | None = None) -> dict[str, An
         "cause": row.cause,
         "cause_probability": row.cause_probability,
         "baseline_id": baseline_id,
+        "condition": condition_summary(row.condition),
     }
+
+
+def condition_summary(doc: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The fleet's view of an asset's fused condition (``assets.condition``)."""
+    if not doc:
+        return None
+    keys = ("state", "degree_percent", "interval_percent", "looseness_probability", "since", "records")
+    return {k: doc.get(k) for k in keys}
+
+
+def condition_document(asset_id: str, doc: dict[str, Any]) -> dict[str, Any]:
+    """``GET /v1/assets/{asset_id}/condition`` from the fleet row's ``condition``."""
+    from model.diagnosis.condition import RULE
+
+    return {"asset_id": asset_id, **doc, "rule": RULE}
 
 
 def recent_point(row: Any) -> dict[str, Any]:

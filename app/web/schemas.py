@@ -574,6 +574,67 @@ class AssetSummary(BaseModel):
     cause: CauseName | None = Field(None, description="the latest diagnosis's most probable cause")
     cause_probability: float | None = Field(None, description="its probability")
     baseline_id: str | None = Field(None, description="the asset's baseline, when it has one")
+    condition: ConditionSummary | None = Field(
+        None, description="the condition fused over the asset's records (null: not computed yet)"
+    )
+
+
+ConditionState = Literal["learning", "normal", "watch", "alarm"]
+
+
+class ConditionSummary(BaseModel):
+    """The asset's condition as the fleet lists it (the whole is ``GET /v1/assets/{asset_id}/condition``)."""
+
+    state: ConditionState = Field(
+        ...,
+        description="the state of the condition fused over the asset's records (docs/api.md § Condition): "
+        "`learning` until a record judged against a baseline counts",
+    )
+    degree_percent: float | None = Field(None, description="the fused degree of the loosest planet now [%]")
+    interval_percent: list[float] | None = Field(None, description="its 90 % interval [%]")
+    looseness_probability: float | None = Field(None, description="P(degree > 0)")
+    since: dt.datetime | None = Field(None, description="when the state left normal (null while normal)")
+    records: int = Field(0, description="the records the condition rests on")
+
+
+class ConditionTransition(BaseModel):
+    at: dt.datetime
+    from_state: str = Field(..., alias="from")
+    to: str
+    diagnosis_id: str
+
+    model_config = ConfigDict(populate_by_name=True, serialize_by_alias=True)
+
+
+class AssetCondition(ConditionSummary):
+    """`GET /v1/assets/{asset_id}/condition`: the condition fused over the asset's records (docs/model.md § 8.5)."""
+
+    asset_id: str
+    exceedance: dict[str, float] = Field(
+        default_factory=dict, description="P(degree ≥ the watch threshold), P(degree ≥ the alarm threshold)"
+    )
+    onset_at: dt.datetime | None = Field(None, description="the looseness paths' median onset, when P ≥ 0.5")
+    growth_percent_per_30d: float | None = Field(None, description="the degree's growth, when P ≥ 0.5 [% per 30 d]")
+    growth_interval_percent_per_30d: list[float] | None = Field(None, description="its 90 % interval")
+    projected_alarm_at: dt.datetime | None = Field(
+        None, description="when the degree reaches the alarm threshold at its growth (null: already, or not loose)"
+    )
+    projected_alarm_interval: list[dt.datetime] | None = Field(None, description="its 90 % interval")
+    first_at: dt.datetime | None = Field(None, description="the first record it rests on")
+    last_at: dt.datetime | None = Field(None, description="the newest")
+    episode_start: dt.datetime | None = Field(
+        None, description="the last maintenance or bearing replacement: records before it do not count"
+    )
+    baseline_id: str | None = Field(None, description="the baseline its records were judged against")
+    quality: dict[str, Any] = Field(
+        default_factory=dict,
+        description="`level` (good, uncertain, stale; none while learning), `reasons`, the records of the last "
+        "week and how many were of good quality; while learning, what the baseline still needs",
+    )
+    history: list[ConditionTransition] = Field(
+        default_factory=list, description="every change of state in the episode, oldest first"
+    )
+    rule: str = Field(..., description="the state rule, in one sentence")
 
 
 class BaselineRequest(Strict):

@@ -59,6 +59,11 @@ RECORD_WEIGHT = 1.0
 #: Eq. 114: a state is entered at this probability of its threshold, and left below LEAVE_PROBABILITY
 ENTER_PROBABILITY = 0.5
 LEAVE_PROBABILITY = 0.1
+#: Eq. 114 in one sentence, as the answer states it
+RULE = (
+    "A state is entered when the fused probability that the degree is at or above its threshold (watch 20 %, "
+    "alarm 50 %) reaches 0.5, and left only when that probability falls below 0.1 or at a maintenance event."
+)
 #: The onset grid's step [days] (finer onsets are not told apart by records a few hours apart) and most points
 ONSET_STEP_DAYS = 0.5
 ONSET_POINTS_MAX = 2000

@@ -17,9 +17,10 @@ from app.access.auth import Principal
 from app.core.problems import Problem, field_problem
 from app.core.times import ServiceTime, in_the_future
 from app.jobs.baselines import BaselineProblem, baseline_document, make_baseline
+from app.persistence import conditions
 from app.persistence import repository as repo
 from app.web.deps import AnyKey, DatabaseDep, ReadKey, SettingsDep
-from app.web.documents import asset_summary, event_document, recent_point, trend_point
+from app.web.documents import asset_summary, condition_document, event_document, recent_point, trend_point
 from app.web.routes.common import (
     PNG_RESPONSE,
     PROBLEM_RESPONSES,
@@ -31,6 +32,7 @@ from app.web.routes.common import (
 )
 from app.web.schemas import (
     ASSET_PATTERN,
+    AssetCondition,
     AssetEvent,
     AssetEventList,
     AssetEventRequest,
@@ -291,6 +293,24 @@ async def delete_baseline(db: DatabaseDep, asset_id: str, principal: AnyKey) -> 
     if not await db.write(repo.delete_baseline, asset_id):
         raise Problem(404, f"asset {asset_id!r} has no baseline")
     return Response(status_code=204)
+
+
+# ------------------------------------------------------------------ condition
+@router.get(
+    "/assets/{asset_id}/condition",
+    response_model=AssetCondition,
+    summary="the asset's condition fused over its records: state, degree and interval, growth, projected alarm",
+    responses=PROBLEM_RESPONSES,
+)
+async def get_condition(db: DatabaseDep, asset_id: str, principal: ReadKey) -> Any:
+    principal.check_asset(asset_id)
+    row = await db.read(repo.get_asset, asset_id)
+    if row is None:
+        raise Problem(404, f"no diagnoses of asset {asset_id!r}")
+    doc = row.condition
+    if doc is None:
+        doc = await db.read(conditions.compute, asset_id)
+    return AssetCondition.model_validate(condition_document(asset_id, doc))
 
 
 # ------------------------------------------------------------------ events

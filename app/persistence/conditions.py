@@ -1,0 +1,184 @@
+"""An asset's condition, fused over its records (:mod:`model.diagnosis.condition`), kept in step with them.
+
+Two derived things, both written in the transaction that changes what they derive from, as the fleet table is
+(:mod:`app.persistence.assets`):
+
+- ``condition_evidence``: one row per done diagnosis that a baseline judged (its ``severity.baseline.likelihood``):
+  written, replaced or removed whenever a diagnosis's result or status changes (a job finishing, a correction
+  superseding it, a re-analysis).
+- ``assets.condition``: the condition fused from the asset's evidence against its current baseline, since its
+  last maintenance or bearing replacement. Recomputed from all of that evidence, never updated by a delta, so
+  it is a function of the set of records: arrival order, repeats and which node wrote what do not change it.
+
+Which records count. A diagnosis counts when it is done, not superseded by a correction, judged against the
+asset's current baseline (a hand-set one), in an operating class the baseline covers, with a quality that is not
+``bad``. Records judged against an earlier baseline do not: their change is from another reference.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+from sqlalchemy import delete, func, insert, select, update
+from sqlalchemy.orm import Session
+
+from app.persistence.db import (
+    AssetEventRow,
+    AssetRow,
+    BaselineRow,
+    ConditionEvidenceRow,
+    DiagnosisRow,
+    RetiredBaselineRow,
+)
+from model.diagnosis import condition as cond
+from model.diagnosis.baseline import MIN_RECORDS
+
+_EVIDENCE = "planetscope.evidence"
+_CONDITIONS = "planetscope.conditions"
+
+
+def evidence_values(row: DiagnosisRow) -> dict[str, Any] | None:
+    """The ``condition_evidence`` row of a diagnosis, or None when it tells the condition nothing (not done,
+    superseded, not judged against a baseline, or its class not covered)."""
+    if row.status != "done" or row.superseded_by is not None or not row.result:
+        return None
+    severity = row.result.get("severity") or {}
+    base = severity.get("baseline") or {}
+    likelihood = base.get("likelihood") if base.get("covered") else None
+    if not likelihood or not base.get("baseline_id"):
+        return None
+    grid = likelihood.get("degree_percent") or []
+    step = float(grid[1] - grid[0]) if len(grid) > 1 else 1.0
+    return {
+        "diagnosis_id": row.id,
+        "asset_id": row.asset_id,
+        "measured_at": row.measured_at,
+        "baseline_id": str(base["baseline_id"]),
+        "quality": str((severity.get("quality") or {}).get("level") or "good"),
+        "degree_step": step,
+        "log_likelihood": list(likelihood.get("log") or []),
+        "unexplained_log": float(likelihood.get("unexplained_log", -np.inf)),
+    }
+
+
+#: the diagnosis attributes the evidence derives from
+_SOURCES = ("status", "result", "superseded_by", "measured_at", "asset_id")
+
+
+def note_changes(session: Session) -> None:
+    """After a flush: the diagnoses whose evidence may have changed (a new done one; one whose status, result,
+    supersession, time or asset changed; one deleted), and the assets whose condition may have (those, and the
+    assets whose events or baseline changed). A new pending diagnosis changes nothing: no recompute."""
+    from sqlalchemy import inspect
+
+    evidence: dict[str, DiagnosisRow | None] = session.info.setdefault(_EVIDENCE, {})
+    assets: set[str] = session.info.setdefault(_CONDITIONS, set())
+    for obj in session.new:
+        if isinstance(obj, DiagnosisRow) and obj.status == "done":
+            evidence[obj.id] = obj
+            assets.add(obj.asset_id)
+        elif isinstance(obj, AssetEventRow | BaselineRow | RetiredBaselineRow):
+            assets.add(obj.asset_id)
+    for obj in session.dirty:
+        if isinstance(obj, DiagnosisRow):
+            state = inspect(obj)
+            if any(state.attrs[name].history.has_changes() for name in _SOURCES):
+                evidence[obj.id] = obj
+                assets.add(obj.asset_id)
+                assets.update(a for a in state.attrs.asset_id.history.deleted if a)
+        elif isinstance(obj, AssetEventRow | BaselineRow | RetiredBaselineRow):
+            assets.add(obj.asset_id)
+    for obj in session.deleted:
+        if isinstance(obj, DiagnosisRow):
+            evidence[obj.id] = None
+            assets.add(obj.asset_id)
+        elif isinstance(obj, AssetEventRow | BaselineRow | RetiredBaselineRow):
+            assets.add(obj.asset_id)
+
+
+def write_noted(session: Session) -> set[str]:
+    """Before a commit: write the noted diagnoses' evidence; return the assets whose condition to recompute."""
+    evidence = session.info.pop(_EVIDENCE, None) or {}
+    assets = session.info.pop(_CONDITIONS, None) or set()
+    if evidence:
+        session.execute(delete(ConditionEvidenceRow).where(ConditionEvidenceRow.diagnosis_id.in_(list(evidence))))
+        rows = [v for v in (evidence_values(r) for r in evidence.values() if r is not None) if v is not None]
+        if rows:
+            session.execute(insert(ConditionEvidenceRow), rows)
+    return assets
+
+
+def _epoch(t: dt.datetime) -> float:
+    return (t if t.tzinfo else t.replace(tzinfo=dt.UTC)).timestamp()
+
+
+def episode_start(session: Session, asset_id: str) -> dt.datetime | None:
+    """The time of the asset's last maintenance or bearing replacement (the fit is new from then), or None."""
+    return session.scalar(
+        select(func.max(AssetEventRow.at)).where(
+            AssetEventRow.asset_id == asset_id, AssetEventRow.type.in_(cond.RESET_EVENTS)
+        )
+    )
+
+
+def compute(session: Session, asset_id: str) -> dict[str, Any]:
+    """The asset's condition now, from its evidence against its current baseline since its episode began."""
+    baseline = session.scalar(select(BaselineRow).where(BaselineRow.asset_id == asset_id))
+    start = episode_start(session, asset_id)
+    if baseline is None:
+        learning: dict[str, Any] = {
+            "baseline": None,
+            "records_needed_per_class": MIN_RECORDS,
+            "how": "set a baseline from healthy records (PUT /v1/assets/{asset_id}/baseline)",
+        }
+        out: dict[str, Any] = cond.fuse([], learning=learning).as_dict()
+        out.update(baseline_id=None, episode_start=_iso(start))
+        return out
+    query = select(ConditionEvidenceRow).where(
+        ConditionEvidenceRow.asset_id == asset_id, ConditionEvidenceRow.baseline_id == baseline.id
+    )
+    if start is not None:
+        query = query.where(ConditionEvidenceRow.measured_at >= start)
+    rows = session.scalars(query.order_by(ConditionEvidenceRow.measured_at, ConditionEvidenceRow.diagnosis_id)).all()
+    evidence = [
+        cond.Evidence(
+            at_s=_epoch(r.measured_at),
+            diagnosis_id=r.diagnosis_id,
+            degree_percent=r.degree_step * np.arange(len(r.log_likelihood)),
+            log_likelihood=np.array([-np.inf if v is None else float(v) for v in r.log_likelihood]),
+            unexplained_log_evidence=float(r.unexplained_log),
+            quality=r.quality,
+        )
+        for r in rows
+    ]
+    learning = {"baseline": baseline.id, "classes": sorted(baseline.classes or {})}
+    result = cond.fuse(evidence, episode_start_s=_epoch(start) if start else None, learning=learning)
+    out = dict(result.as_dict())
+    out.update(baseline_id=baseline.id, episode_start=_iso(start), history=result.history)
+    return out
+
+
+def _iso(t: dt.datetime | None) -> str | None:
+    if t is None:
+        return None
+    return (t if t.tzinfo else t.replace(tzinfo=dt.UTC)).isoformat().replace("+00:00", "Z")
+
+
+def refresh_conditions(session: Session, asset_ids: Iterable[str]) -> None:
+    """Recompute the condition of each asset that has a fleet row, in the session's transaction (after
+    :func:`app.persistence.assets.refresh_assets`, which took each asset's advisory lock on PostgreSQL: two
+    transactions that change one asset's records compute its condition one after the other, the second from
+    both)."""
+    for asset_id in sorted(set(asset_ids)):
+        if session.scalar(select(AssetRow.asset_id).where(AssetRow.asset_id == asset_id)) is None:
+            continue
+        doc = compute(session, asset_id)
+        session.execute(
+            update(AssetRow)
+            .where(AssetRow.asset_id == asset_id)
+            .values(condition=doc, condition_state=doc["state"])
+            .execution_options(synchronize_session=False)
+        )

@@ -1,0 +1,126 @@
+"""An asset's condition through the service (docs/api.md § Condition): learning until a baseline judges its
+records, then fused over them; the same whatever order the records arrive in; restarted by a maintenance event;
+listed by the fleet; kept on SQLite and PostgreSQL in the transaction that writes a diagnosis.
+
+The turbine is test_baselines.py's (K_γ = 1.25, the nominal gearbox posted): five healthy records make its
+baseline, then a healthy record and, two weeks later, four records of planet 2 20 % loose (a growth of about
+1.4 %/day from the healthy one, inside the prior's range of rates).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.app.test_baselines import _diagnose, turbine_records  # noqa: F401  (the module's records fixture)
+from tests.support.service import start_service
+
+LATER_DAYS = (6,)
+LOOSE_DAYS = (20, 21, 22, 23)
+COMPARED = ("state", "degree_percent", "interval_percent", "looseness_probability", "records", "since")
+
+
+def _condition(client, asset: str) -> dict:
+    answer = client.get(f"/v1/assets/{asset}/condition")
+    assert answer.status_code == 200, answer.text
+    return answer.json()
+
+
+def _history(client, records, asset: str, order: list[tuple[bytes, float, int]]) -> list[str]:
+    return [_diagnose(client, data, power, day=day, asset=asset)["id"] for data, power, day in order]
+
+
+@pytest.fixture(scope="module", params=["sqlite", "postgresql"])
+def turbine_service(request, tmp_path_factory, warm_data_dir, turbine_records):  # noqa: F811
+    """A service per backend with WTG-07's baseline set from its five healthy records."""
+    from tests.support.postgres import drop_database, fresh_database
+
+    overrides = {}
+    if request.param == "postgresql":
+        server = request.getfixturevalue("postgres_url")
+        overrides["database_url"] = fresh_database(server)
+    root = tmp_path_factory.mktemp(f"condition-{request.param}")
+    try:
+        with start_service(root / "data", warm_from=warm_data_dir, **overrides) as client:
+            base = [(data, power, 1 + i) for i, (data, power) in enumerate(turbine_records["base"])]
+            client.base_ids = _history(client, turbine_records, "WTG-07", base)
+            yield client
+    finally:
+        if "database_url" in overrides:
+            drop_database(overrides["database_url"], via=server)
+
+
+def test_an_asset_without_a_baseline_is_learning_and_says_what_it_needs(turbine_service):
+    doc = _condition(turbine_service, "WTG-07")
+    assert doc["state"] == "learning" and doc["records"] == 0 and doc["degree_percent"] is None
+    assert doc["quality"]["learning"]["records_needed_per_class"] == 5
+    assert "0.5" in doc["rule"] and "0.1" in doc["rule"]
+    fleet = turbine_service.get("/v1/assets").json()
+    (row,) = [a for a in fleet["items"] if a["asset_id"] == "WTG-07"]
+    assert row["condition"]["state"] == "learning"
+
+
+def test_the_condition_follows_the_change_and_is_the_same_in_any_order(turbine_service, turbine_records):  # noqa: F811
+    client = turbine_service
+    put = client.put("/v1/assets/WTG-07/baseline", json={"diagnosis_ids": client.base_ids})
+    assert put.status_code in (200, 201), put.text
+    # a baseline and no record judged against it yet: still learning, naming the baseline
+    doc = _condition(client, "WTG-07")
+    assert doc["state"] == "learning" and doc["quality"]["learning"]["baseline"] == put.json()["id"]
+    later = [(*turbine_records["later"], day) for day in LATER_DAYS]
+    loose = [(*turbine_records["loose20"], day) for day in LOOSE_DAYS]
+    _history(client, turbine_records, "WTG-07", later)
+    healthy = _condition(client, "WTG-07")
+    assert healthy["state"] == "normal" and healthy["records"] == 1
+    assert healthy["looseness_probability"] < 0.05 and healthy["baseline_id"] == put.json()["id"]
+    _history(client, turbine_records, "WTG-07", loose)
+    grown = _condition(client, "WTG-07")
+    assert grown["records"] == 1 + len(LOOSE_DAYS)
+    assert grown["looseness_probability"] > 0.9
+    lo, hi = grown["interval_percent"]
+    assert lo <= 20.0 <= hi
+    assert grown["state"] in ("watch", "alarm") and grown["since"] is not None
+    assert grown["history"][0]["from"] == "normal"
+    # the same records of a twin turbine, the loose ones first and one twice: the same condition
+    twin_base = [(data, power, 1 + i) for i, (data, power) in enumerate(turbine_records["base"])]
+    twin_ids = _history(client, turbine_records, "WTG-07b", twin_base)
+    assert client.put("/v1/assets/WTG-07b/baseline", json={"diagnosis_ids": twin_ids}).status_code in (200, 201)
+    _history(client, turbine_records, "WTG-07b", [*reversed(loose), *later, loose[0]])
+    twin = _condition(client, "WTG-07b")
+    assert {k: twin[k] for k in COMPARED} == {k: grown[k] for k in COMPARED}
+    fleet = client.get("/v1/assets").json()
+    (row,) = [a for a in fleet["items"] if a["asset_id"] == "WTG-07"]
+    assert row["condition"] == {k: grown[k] for k in COMPARED}
+
+
+def test_a_maintenance_event_restarts_the_condition(turbine_service, turbine_records):  # noqa: F811
+    client = turbine_service
+    before = _condition(client, "WTG-07")
+    assert before["records"] >= 1
+    event = client.post("/v1/assets/WTG-07/events", json={"type": "maintenance", "at": "2026-11-24T08:00:00Z"})
+    assert event.status_code == 201, event.text
+    after = _condition(client, "WTG-07")
+    assert after["state"] == "learning" and after["records"] == 0
+    assert after["episode_start"] == "2026-11-24T08:00:00Z"
+    data, power = turbine_records["later"]
+    _diagnose(client, data, power, day=25, asset="WTG-07")
+    fresh = _condition(client, "WTG-07")
+    assert fresh["state"] == "normal" and fresh["records"] == 1 and fresh["history"] == []
+
+
+def test_planetscope_asset_show(turbine_service, monkeypatch, capsys):
+    """The command prints the fleet row with the whole condition, as the route serves it; an asset without a
+    diagnosis is exit 2, named."""
+    import json
+
+    from app.cli import main
+
+    client = turbine_service
+    monkeypatch.setenv("PLANETSCOPE_DATA_DIR", str(client.settings.data_dir))
+    monkeypatch.setenv("PLANETSCOPE_DATABASE_URL", client.settings.sqlalchemy_url)
+    assert main(["asset", "show", "WTG-07"]) == 0
+    shown = json.loads(capsys.readouterr().out)
+    served = _condition(client, "WTG-07")
+    assert shown["asset_id"] == "WTG-07" and shown["condition"]["state"] == served["state"]
+    assert shown["condition"]["records"] == served["records"] and shown["condition"]["rule"] == served["rule"]
+    assert main(["asset", "show", "WTG-nobody"]) == 2
+    assert "WTG-nobody" in capsys.readouterr().err
