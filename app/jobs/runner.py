@@ -373,6 +373,9 @@ class JobRunner:
             await self._fail(claim, {"title": "diagnosis missing", "detail": diagnosis_id})
             return
         sha, meta, context = found
+        if claim.params.get("rejudge"):
+            # judged again against the asset's current baseline (a learned class changed), not the one before
+            context.pop("judged_against", None)
         # a re-analysis reaches the pool behind every other kind and never takes a reserved diagnosis slot
         started = time.monotonic()
         outcome = await self.pool.submit(claim.kind, tasks.run_diagnosis, sha, meta, context)

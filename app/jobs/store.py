@@ -20,6 +20,7 @@ from sqlalchemy.engine import CursorResult
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from app.persistence import learning
 from app.persistence.db import DiagnosisRow, JobRow, SimulationRow, TemplateSetRow, utcnow
 from app.persistence.jobrows import (
     ACTIVE,
@@ -312,6 +313,9 @@ class JobStore:
             row.degree_percent = base["change"]["degree_percent"] if base.get("covered") else severity["degree_percent"]
             row.template_set_id = template_set_id
             job.status, job.progress, job.finished_at = JobStatus.DONE, 1.0, utcnow()
+            session.flush()
+            # the asset's learned baseline may now have a class more (or a backfilled record in its window)
+            learning.learn_after(session, row)
             session.commit()
         return [claim.id]
 

@@ -33,6 +33,7 @@ from app.persistence.db import (
     DiagnosisRow,
     RetiredBaselineRow,
 )
+from app.persistence.learning import LEARN_RECORDS, is_learned, learning_status
 from model.diagnosis import condition as cond
 from model.diagnosis.baseline import MIN_RECORDS
 
@@ -48,7 +49,7 @@ def evidence_values(row: DiagnosisRow) -> dict[str, Any] | None:
     severity = row.result.get("severity") or {}
     base = severity.get("baseline") or {}
     likelihood = base.get("likelihood") if base.get("covered") else None
-    if not likelihood or not base.get("baseline_id"):
+    if not likelihood or not base.get("baseline_id") or not base.get("reference"):
         return None
     grid = likelihood.get("degree_percent") or []
     step = float(grid[1] - grid[0]) if len(grid) > 1 else 1.0
@@ -57,6 +58,8 @@ def evidence_values(row: DiagnosisRow) -> dict[str, Any] | None:
         "asset_id": row.asset_id,
         "measured_at": row.measured_at,
         "baseline_id": str(base["baseline_id"]),
+        "operating_class": str(base["operating_class"]),
+        "reference": str(base["reference"]),
         "quality": str((severity.get("quality") or {}).get("level") or "good"),
         "degree_step": step,
         "log_likelihood": list(likelihood.get("log") or []),
@@ -131,18 +134,31 @@ def compute(session: Session, asset_id: str) -> dict[str, Any]:
     if baseline is None:
         learning: dict[str, Any] = {
             "baseline": None,
-            "records_needed_per_class": MIN_RECORDS,
-            "how": "set a baseline from healthy records (PUT /v1/assets/{asset_id}/baseline)",
+            **learning_status(session, asset_id),
+            "how": f"the asset learns its baseline from its first {LEARN_RECORDS} healthy records in each "
+            f"operating class, or one is set by hand from at least {MIN_RECORDS} "
+            "(PUT /v1/assets/{asset_id}/baseline)",
         }
         out: dict[str, Any] = cond.fuse([], learning=learning).as_dict()
         out.update(baseline_id=None, episode_start=_iso(start))
         return out
+    references = class_windows(session, baseline)
     query = select(ConditionEvidenceRow).where(
-        ConditionEvidenceRow.asset_id == asset_id, ConditionEvidenceRow.baseline_id == baseline.id
+        ConditionEvidenceRow.asset_id == asset_id,
+        ConditionEvidenceRow.reference.in_([ref for ref, _ in references.values()]),
     )
     if start is not None:
         query = query.where(ConditionEvidenceRow.measured_at >= start)
-    rows = session.scalars(query.order_by(ConditionEvidenceRow.measured_at, ConditionEvidenceRow.diagnosis_id)).all()
+    found = session.scalars(query.order_by(ConditionEvidenceRow.measured_at, ConditionEvidenceRow.diagnosis_id))
+    # a record counts when it is newer than every record its class's baseline rests on (those are the reference,
+    # and a record among them that the baseline refused is not a change since it)
+    rows = [
+        r
+        for r in found
+        if r.operating_class in references
+        and references[r.operating_class][0] == r.reference
+        and _epoch(r.measured_at) > references[r.operating_class][1]
+    ]
     evidence = [
         cond.Evidence(
             at_s=_epoch(r.measured_at),
@@ -154,11 +170,34 @@ def compute(session: Session, asset_id: str) -> dict[str, Any]:
         )
         for r in rows
     ]
-    learning = {"baseline": baseline.id, "classes": sorted(baseline.classes or {})}
+    learning = {"baseline": baseline.id, "learned": is_learned(baseline)}
+    if not evidence:
+        # nothing counts yet: which classes the baseline covers, and (learned) what the others still need
+        learning.update(learning_status(session, asset_id) if is_learned(baseline) else {})
+        learning["covered"] = sorted(baseline.classes or {})
     result = cond.fuse(evidence, episode_start_s=_epoch(start) if start else None, learning=learning)
     out = dict(result.as_dict())
     out.update(baseline_id=baseline.id, episode_start=_iso(start), history=result.history)
     return out
+
+
+def class_windows(session: Session, baseline: BaselineRow) -> dict[str, tuple[str, float]]:
+    """Each class of ``baseline``: its reference (:func:`model.diagnosis.baseline.class_reference`) and the time
+    of the newest record it rests on [s since the epoch]."""
+    from model.diagnosis import baseline as bl
+
+    classes = {name: bl.ClassBaseline.from_json(doc) for name, doc in (baseline.classes or {}).items()}
+    ids = sorted({d for c in classes.values() for d in c.diagnosis_ids})
+    times = dict(
+        session.execute(select(DiagnosisRow.id, DiagnosisRow.measured_at).where(DiagnosisRow.id.in_(ids))).all()
+    )
+    return {
+        name: (
+            bl.class_reference(c),
+            max((_epoch(times[d]) for d in c.diagnosis_ids if d in times), default=float("-inf")),
+        )
+        for name, c in classes.items()
+    }
 
 
 def _iso(t: dt.datetime | None) -> str | None:

@@ -266,6 +266,10 @@ class ConditionEvidenceRow(Base):
     asset_id: Mapped[str] = mapped_column(String(64))
     measured_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
     baseline_id: Mapped[str] = mapped_column(String(40))
+    #: the record's operating class and the identity of that class's baseline (model.diagnosis.baseline.
+    #: class_reference): a change counts while the asset's baseline holds the same reference for its class
+    operating_class: Mapped[str] = mapped_column(String(16))
+    reference: Mapped[str] = mapped_column(String(40))
     quality: Mapped[str] = mapped_column(String(16))
     #: the degree grid's step [%] (it starts at 0) and the log likelihood at each point (null: no family reaches)
     degree_step: Mapped[float] = mapped_column(Float)

@@ -13,13 +13,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import and_, delete, func, or_, select, text, update
+from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.dialects.postgresql import insert as postgresql_insert
 from sqlalchemy.dialects.sqlite import insert as sqlite_insert
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from app.persistence import learning
 from app.persistence.assets import STATE_RANK, TREND_COLUMNS, newest_per_asset
+from app.persistence.baserows import lock_baseline, retire
 from app.persistence.db import (
     AssetEventRow,
     AssetRow,
@@ -619,49 +621,12 @@ def baseline_candidates(
     return list(session.scalars(query.order_by(DiagnosisRow.measured_at, DiagnosisRow.id)).all())
 
 
-#: PostgreSQL advisory lock class of an asset's baseline (the two-key form: its own key space, apart from the
-#: migrations' one-key lock): "plnb" as a 32-bit integer, the asset's hashtext as the second key.
-BASELINE_LOCK_CLASS = 0x706C6E62
-
-
-def _lock_baseline(session: Session, asset_id: str) -> BaselineRow | None:
-    """Take the asset's baseline for this transaction and return it (None when it has none).
-
-    PostgreSQL: a transaction-level advisory lock on the asset, so that concurrent replacements run one after
-    the other; a row lock cannot serve, since there is no row to lock before the first baseline (two first PUTs
-    both inserted, and one failed on ``uq_baselines_asset``). SQLite has one writer at a time already."""
-    if session.get_bind().dialect.name == "postgresql":
-        session.execute(
-            text("SELECT pg_advisory_xact_lock(:cls, hashtext(:asset))"),
-            {"cls": BASELINE_LOCK_CLASS, "asset": asset_id},
-        )
-    return session.scalars(select(BaselineRow).where(BaselineRow.asset_id == asset_id)).first()
-
-
-def _retire(session: Session, row: BaselineRow) -> None:
-    """Move the asset's baseline ``row`` to the retired ones (kept for re-analyses of diagnoses judged against it)."""
-    session.add(
-        RetiredBaselineRow(
-            id=row.id,
-            asset_id=row.asset_id,
-            created_at=row.created_at,
-            created_by=row.created_by,
-            gearbox_hash=row.gearbox_hash,
-            selection=row.selection,
-            classes=row.classes,
-            diagnosis_ids=row.diagnosis_ids,
-            retired_at=utcnow(),
-        )
-    )
-    session.execute(delete(BaselineRow).where(BaselineRow.id == row.id))
-
-
 def put_baseline(session: Session, row: BaselineRow) -> BaselineRow:
     """Replace the asset's baseline with ``row`` (one transaction, under the asset's baseline lock); the one it
-    replaces is retired, not lost."""
-    current = _lock_baseline(session, row.asset_id)
+    replaces is retired, not lost. A baseline set so stops the asset's learning (app.persistence.learning)."""
+    current = lock_baseline(session, row.asset_id)
     if current is not None:
-        _retire(session, current)
+        retire(session, current)
     session.add(row)
     session.commit()
     return row
@@ -669,11 +634,14 @@ def put_baseline(session: Session, row: BaselineRow) -> BaselineRow:
 
 def delete_baseline(session: Session, asset_id: str) -> bool:
     """Remove the asset's baseline (retired, kept for re-analyses); False when it had none."""
-    current = _lock_baseline(session, asset_id)
+    current = lock_baseline(session, asset_id)
     if current is None:
         session.rollback()
         return False
-    _retire(session, current)
+    retire(session, current)
+    session.flush()
+    # without a baseline set by hand the asset learns its own again, from its records since its last event
+    learning.learn(session, asset_id)
     session.commit()
     return True
 
@@ -712,6 +680,8 @@ def add_event(
         try:
             with session.begin_nested():
                 session.add(row)
+            # a maintenance or a replaced part starts the learned baseline again from this event
+            learning.learn(session, asset_id)
             session.commit()
             return row, True
         except IntegrityError:

@@ -165,6 +165,15 @@ class ClassBaseline:
         )
 
 
+def class_reference(base: ClassBaseline) -> str:
+    """The identity of a class's baseline: its class and the records it rests on (a change judged against it is
+    comparable with every other change judged against the same reference, whichever baseline row held it)."""
+    import hashlib
+
+    ids = ",".join(sorted(base.diagnosis_ids))
+    return f"{base.operating_class}:{hashlib.sha256(ids.encode()).hexdigest()[:16]}"
+
+
 class BaselineRefused(InputError):
     """The records cannot make a baseline; ``diagnosis_ids`` names the ones at fault."""
 

@@ -589,6 +589,7 @@ def compare_with_baseline(
         chi2=delta.chi2,
         dof=delta.dof,
         records=len(base.diagnosis_ids),
+        reference=bl.class_reference(base),
         change_causes=causes,
         looseness_probability=post.looseness_probability,
         turn_probabilities=turns.tolist(),

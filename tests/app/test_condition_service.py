@@ -50,9 +50,12 @@ def turbine_service(request, tmp_path_factory, warm_data_dir, turbine_records): 
 
 
 def test_an_asset_without_a_baseline_is_learning_and_says_what_it_needs(turbine_service):
+    """Five records and no baseline: learning, with what each class still needs and the rule it will follow."""
     doc = _condition(turbine_service, "WTG-07")
     assert doc["state"] == "learning" and doc["records"] == 0 and doc["degree_percent"] is None
-    assert doc["quality"]["learning"]["records_needed_per_class"] == 5
+    # five records of one class: the learned baseline needs three more of it (eight per class)
+    assert doc["quality"]["learning"]["records_per_class"] == 8
+    assert doc["quality"]["learning"]["classes"] == {"s+0p4": 3}
     assert "0.5" in doc["rule"] and "0.1" in doc["rule"]
     fleet = turbine_service.get("/v1/assets").json()
     (row,) = [a for a in fleet["items"] if a["asset_id"] == "WTG-07"]
@@ -124,3 +127,62 @@ def test_planetscope_asset_show(turbine_service, monkeypatch, capsys):
     assert shown["condition"]["records"] == served["records"] and shown["condition"]["rule"] == served["rule"]
     assert main(["asset", "show", "WTG-nobody"]) == 2
     assert "WTG-nobody" in capsys.readouterr().err
+
+
+def _wait_condition(client, asset: str, records: int, timeout_s: float = 180.0) -> dict:
+    """The asset's condition once it rests on ``records`` records (re-judged records are re-analyses that run
+    after the posts were answered)."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        doc = _condition(client, asset)
+        if doc["records"] == records or time.monotonic() > deadline:
+            return doc
+        time.sleep(0.3)
+
+
+def test_an_asset_learns_its_baseline_and_any_arrival_order_ends_in_the_same_condition(
+    turbine_service,
+    turbine_records,  # noqa: F811
+):
+    """No baseline set by hand: WTG-L learns one from its first eight records of the class (the five healthy
+    records and three more days of them), says what it still needs until then, and judges its later records
+    against it. WTG-M gets the same records backwards (a SCADA backfill): the loose ones first, judged alone,
+    then the healthy ones that make its baseline; the records after the learned window are judged again, and
+    its condition ends where WTG-L's is."""
+    client = turbine_service
+    base = turbine_records["base"]
+    window = [(*base[i % len(base)], 1 + i) for i in range(8)]
+    later = [(*turbine_records["later"], day) for day in LATER_DAYS + (9,)]
+    loose = [(*turbine_records["loose20"], day) for day in LOOSE_DAYS]
+    _history(client, turbine_records, "WTG-L", window[:7])
+    doc = _condition(client, "WTG-L")
+    assert doc["state"] == "learning"
+    assert doc["quality"]["learning"]["classes"] == {"s+0p4": 1}
+    assert client.get("/v1/assets/WTG-L/baseline").status_code == 404
+    _history(client, turbine_records, "WTG-L", window[7:])
+    learned = client.get("/v1/assets/WTG-L/baseline")
+    assert learned.status_code == 200 and learned.json()["selection"]["learned"] is True
+    assert len(learned.json()["records"]) == 8
+    assert _condition(client, "WTG-L")["state"] == "learning"  # the window itself is the reference
+    _history(client, turbine_records, "WTG-L", later + loose)
+    in_order = _condition(client, "WTG-L")
+    assert in_order["records"] == len(later) + len(loose)
+    assert in_order["state"] in ("watch", "alarm") and in_order["looseness_probability"] > 0.9
+    # backwards
+    _history(client, turbine_records, "WTG-M", [*reversed(loose), *reversed(later), *reversed(window)])
+    backfilled = _wait_condition(client, "WTG-M", in_order["records"])
+    assert {k: backfilled[k] for k in COMPARED} == {k: in_order[k] for k in COMPARED}
+    # a hand-set baseline overrides the learned one (its records then need judging again to count: none do
+    # yet); removing it learns the same baseline again, and the records count again
+    learned_m = client.get("/v1/assets/WTG-M/baseline").json()
+    assert learned_m["selection"]["learned"] is True
+    by_hand = client.put("/v1/assets/WTG-M/baseline", json={"diagnosis_ids": [r["diagnosis_id"] for r in learned_m["records"]][:5]})
+    assert by_hand.status_code in (200, 201), by_hand.text
+    later_m = _condition(client, "WTG-M")
+    assert later_m["baseline_id"] == by_hand.json()["id"] and later_m["quality"]["learning"]["learned"] is False
+    assert client.delete("/v1/assets/WTG-M/baseline").status_code == 204
+    relearned = client.get("/v1/assets/WTG-M/baseline").json()
+    assert relearned["selection"]["learned"] is True and relearned["id"] != learned_m["id"]
+    assert {k: _condition(client, "WTG-M")[k] for k in COMPARED} == {k: in_order[k] for k in COMPARED}

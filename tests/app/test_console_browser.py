@@ -570,6 +570,11 @@ def test_asset_page(page, console, artifacts):
     expect(rows).to_have_count(4)
     assert page.locator("#trend .chart").count() == 2
     assert page.locator("#baseline").count() == 0  # the service has no baseline for it: nothing
+    # no baseline, so the condition is learning, and the card says what it needs and the rule
+    condition = page.locator("#condition")
+    expect(condition.locator(".badge")).to_have_text("learning")
+    expect(condition).to_contain_text("No baseline yet: set one from 5 healthy records per operating class.")
+    expect(condition).to_contain_text("reaches 0.5")
     check_page(page, artifacts, "asset")
 
 

@@ -26,6 +26,8 @@ def upgrade() -> None:
         sa.Column("asset_id", sa.String(length=64), nullable=False),
         sa.Column("measured_at", sa.DateTime(), nullable=False),
         sa.Column("baseline_id", sa.String(length=40), nullable=False),
+        sa.Column("operating_class", sa.String(length=16), nullable=False),
+        sa.Column("reference", sa.String(length=40), nullable=False),
         sa.Column("quality", sa.String(length=16), nullable=False),
         sa.Column("degree_step", sa.Float(), nullable=False),
         sa.Column("log_likelihood", sa.JSON(), nullable=False),

@@ -1,4 +1,4 @@
-// Asset: the degree trend with its interval band, RMS and the ISO 10816-21 value over time, the baseline when
+// Asset: its condition fused over its records, the degree trend with its interval band, RMS and the ISO 10816-21 value over time, the baseline when
 // the service has one for the asset, the list of its diagnoses, and its events (with a form to record one).
 
 import { h, replace, stateBadge, percent, interval, utc, num, mostLikelyCause, causeName, facts, section, message,
@@ -27,6 +27,37 @@ function baselineSection(baseline) {
     ids && ids.length ? h("p", null, `Rests on ${ids.length} diagnos${ids.length === 1 ? "is" : "es"}: `,
       ...ids.filter(Boolean).flatMap((id, i) => [i ? ", " : "",
         h("a", { href: `/console/diagnoses/${encodeURIComponent(id)}` }, String(id))])) : null);
+}
+
+/** The asset's condition fused over its records (GET /v1/assets/{id}/condition), in an engineer's words. */
+export function conditionSection(c) {
+  if (!c) return null;
+  if (c.state === "learning") {
+    const l = (c.quality || {}).learning || {};
+    return section("Condition", { id: "condition" },
+      h("p", null, stateBadge("learning"), l.baseline
+        ? ` No record judged against baseline ${l.baseline} yet (classes ${(l.classes || []).join(", ") || "none"}).`
+        : ` No baseline yet: set one from ${l.records_needed_per_class || 5} healthy records per operating class.`),
+      h("p", { class: "muted" }, c.rule || ""));
+  }
+  const rows = [
+    ["state", c.state],
+    ["degree now", `${percent(c.degree_percent)} (90 %: ${interval(c.interval_percent)})`],
+    ["P(looseness)", num(c.looseness_probability, 3)],
+    ["since", c.since ? utc(c.since) : "—"],
+    ["growth", c.growth_percent_per_30d !== null && c.growth_percent_per_30d !== undefined
+      ? `${num(c.growth_percent_per_30d, 2)} % per 30 days (90 %: ${interval(c.growth_interval_percent_per_30d)})` : "—"],
+    ["alarm projected", c.projected_alarm_at ? `${utc(c.projected_alarm_at)} (90 %: ${
+      (c.projected_alarm_interval || []).map(utc).join(" – ")})` : "—"],
+    ["rests on", `${c.records} records, ${utc(c.first_at)} – ${utc(c.last_at)}`],
+    ["evidence", `${(c.quality || {}).level || "—"}${((c.quality || {}).reasons || []).length
+      ? ` (${c.quality.reasons.join(", ").replace(/_/g, " ")})` : ""}`],
+  ];
+  return section("Condition", { id: "condition" },
+    h("p", null, stateBadge(c.state), " fused over the asset's records since its baseline",
+      c.episode_start ? ` and its last maintenance (${utc(c.episode_start)})` : "", "."),
+    facts(rows),
+    h("p", { class: "muted" }, c.rule || ""));
 }
 
 const EVENT_TYPES = [["maintenance", "Maintenance"], ["bearing_replaced", "Bearing replaced"],
@@ -97,10 +128,11 @@ function eventsSection(assetId, events) {
 export async function renderAsset(root, [assetId]) {
   setTitle(assetId);
   const enc = encodeURIComponent(assetId);
-  const [items, baseline, events] = await Promise.all([
+  const [items, baseline, events, condition] = await Promise.all([
     listAll(`/v1/diagnoses?asset_id=${enc}&limit=100`, { max: MAX_DIAGNOSES }),
     api(`/v1/assets/${enc}/baseline`).catch(() => null),     // no baseline (404) or no such route yet: nothing shown
     api(`/v1/assets/${enc}/events`).then((r) => r.items).catch(() => []),
+    api(`/v1/assets/${enc}/condition`).catch(() => null),
   ]);
   const latest = items[0];
   const head = h("div", { class: "page-head" },
@@ -139,6 +171,7 @@ export async function renderAsset(root, [assetId]) {
   });
 
   replace(root, head,
+    conditionSection(condition),
     baseline ? baselineSection(baseline) : null,
     section("Trend", { id: "trend" },
       done.length ? [trend.element, rms.element] : message("info", "No finished diagnosis yet to draw.")),
