@@ -178,7 +178,8 @@ def test_an_asset_learns_its_baseline_and_any_arrival_order_ends_in_the_same_con
     # yet); removing it learns the same baseline again, and the records count again
     learned_m = client.get("/v1/assets/WTG-M/baseline").json()
     assert learned_m["selection"]["learned"] is True
-    by_hand = client.put("/v1/assets/WTG-M/baseline", json={"diagnosis_ids": [r["diagnosis_id"] for r in learned_m["records"]][:5]})
+    five = [r["diagnosis_id"] for r in learned_m["records"]][:5]
+    by_hand = client.put("/v1/assets/WTG-M/baseline", json={"diagnosis_ids": five})
     assert by_hand.status_code in (200, 201), by_hand.text
     later_m = _condition(client, "WTG-M")
     assert later_m["baseline_id"] == by_hand.json()["id"] and later_m["quality"]["learning"]["learned"] is False
