@@ -49,7 +49,7 @@ def evidence_values(row: DiagnosisRow) -> dict[str, Any] | None:
     severity = row.result.get("severity") or {}
     base = severity.get("baseline") or {}
     likelihood = base.get("likelihood") if base.get("covered") else None
-    if not likelihood or not base.get("baseline_id") or not base.get("reference"):
+    if not likelihood or not likelihood.get("log") or not base.get("baseline_id") or not base.get("reference"):
         return None
     grid = likelihood.get("degree_percent") or []
     step = float(grid[1] - grid[0]) if len(grid) > 1 else 1.0

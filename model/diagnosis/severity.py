@@ -487,7 +487,16 @@ def change_likelihood(posts: Sequence[CausePosterior]) -> dict[str, Any]:
     with np.errstate(divide="ignore"):
         ll = special.logsumexp(lls, axis=0) - math.log(len(posts))
     broad = float(special.logsumexp([p.families["unexplained"].log_evidence for p in posts]) - math.log(len(posts)))
-    top = max(float(np.max(ll[np.isfinite(ll)])), broad)
+    finite = ll[np.isfinite(ll)]
+    if finite.size == 0 or not math.isfinite(broad):
+        # no degree has a finite likelihood (a change of exactly nothing: a record identical to its baseline's
+        # reads as an amplitude of 0, where a Rice density vanishes): the record tells the condition nothing
+        return {
+            "degree_percent": [float(round(g, 3)) for g in posts[0].degree_grid],
+            "log": None,
+            "unexplained_log": None,
+        }
+    top = max(float(np.max(finite)), broad)
     grid = posts[0].degree_grid
     return {
         "degree_percent": [float(round(g, 3)) for g in grid],

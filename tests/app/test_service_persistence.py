@@ -33,6 +33,7 @@ TABLES = {
     "retired_baselines",
     "rate_buckets",
     "asset_events",
+    "condition_evidence",
 }
 
 

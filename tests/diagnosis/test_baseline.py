@@ -129,6 +129,19 @@ def test_a_change_carries_its_likelihood_of_each_degree(turbine, bank_12rpm):
             assert ll[0] < ll.max() - 5.0
 
 
+def test_a_record_identical_to_its_baseline_tells_the_condition_nothing_and_does_not_fail(turbine, bank_12rpm):
+    """A baseline of five copies of one record, and that record again (a test rig replaying one file): its change
+    is exactly nothing, where every family's Rice density vanishes. The diagnosis is made, and its likelihood is
+    empty (the 300-post cluster test failed its diagnoses on this before)."""
+    result, analysis = turbine["later"]
+    readings = [bl.reading(f"c{i}", result, 3, 12.0, 2000.0) for i in range(5)]
+    classes = bl.build(readings, 3)
+    sev = estimate_severity(analysis, bank_12rpm, baseline=_baseline_doc(classes))
+    assert sev.baseline["covered"]
+    lk = sev.baseline["likelihood"]
+    assert lk["log"] is None or max(v for v in lk["log"] if v is not None) <= 0.0
+
+
 def test_a_class_the_baseline_does_not_cover_is_said(turbine, bank_12rpm):
     """A record at half power against a baseline of rated-power records: not covered, the reason names the
     classes it covers, and the verdict is the single-record one."""
