@@ -48,6 +48,10 @@ from .planets import locate
 from .templates import TemplateBank
 
 INTERVAL_PROBABILITY = 0.90
+#: The least a change's line is read as, in its spread: below it the density of "no change" (Rayleigh) vanishes
+#: like the amplitude, which no record resolves; a no-change line (complex Gaussian, E|Δ|² = spread²) falls below
+#: a tenth of its spread by chance with probability 1 − e^(−1/100) = 1 %
+CHANGE_FLOOR = 0.1
 #: The method, as the answer names it.
 METHOD = (
     "competing causes (healthy, load sharing, 1P torque ripple, looseness of one, two or all planets, "
@@ -546,7 +550,9 @@ def compare_with_baseline(
 
     def observed(d: bl.Change) -> Observation:
         return Observation(
-            fault=d.lines * obs.path[0],
+            # a change far below its spread reads as CHANGE_FLOOR of it (a record identical to its baseline's,
+            # a rig replaying one file, is a change of exactly nothing, where every Rice density vanishes)
+            fault=np.maximum(d.lines, CHANGE_FLOOR * d.spread) * obs.path[0],
             fault_sigma=d.spread * obs.path[0] / (math.sqrt(2.0) * NOISE_RICE_SCALE),
             path=obs.path,
             path_sigma=obs.path_sigma,

@@ -129,17 +129,21 @@ def test_a_change_carries_its_likelihood_of_each_degree(turbine, bank_12rpm):
             assert ll[0] < ll.max() - 5.0
 
 
-def test_a_record_identical_to_its_baseline_tells_the_condition_nothing_and_does_not_fail(turbine, bank_12rpm):
+def test_a_record_identical_to_its_baseline_reads_no_change(turbine, bank_12rpm):
     """A baseline of five copies of one record, and that record again (a test rig replaying one file): its change
-    is exactly nothing, where every family's Rice density vanishes. The diagnosis is made, and its likelihood is
-    empty (the 300-post cluster test failed its diagnoses on this before)."""
+    is exactly nothing, where every family's Rice density vanishes. The diagnosis is made, normal, no change, its
+    probabilities finite and its likelihood highest at 0 % (the 300-post cluster test failed its diagnoses, and
+    then their answers, on this before)."""
     result, analysis = turbine["later"]
     readings = [bl.reading(f"c{i}", result, 3, 12.0, 2000.0) for i in range(5)]
     classes = bl.build(readings, 3)
     sev = estimate_severity(analysis, bank_12rpm, baseline=_baseline_doc(classes))
-    assert sev.baseline["covered"]
+    assert sev.baseline["covered"] and not sev.baseline["significant"]
+    assert sev.baseline["change"]["degree_percent"] == 0.0 and sev.state == "normal"
+    assert all(np.isfinite(list(sev.exceedance.values()))) and np.all(np.isfinite(sev.baseline["turn_probabilities"]))
     lk = sev.baseline["likelihood"]
-    assert lk["log"] is None or max(v for v in lk["log"] if v is not None) <= 0.0
+    ll = np.array([-np.inf if v is None else v for v in lk["log"]])
+    assert ll[0] == ll.max() == 0.0
 
 
 def test_a_class_the_baseline_does_not_cover_is_said(turbine, bank_12rpm):
