@@ -96,6 +96,14 @@ def condition_summary(doc: dict[str, Any] | None) -> dict[str, Any] | None:
     return {k: doc.get(k) for k in keys}
 
 
+def trend_condition(doc: dict[str, Any] | None) -> dict[str, Any] | None:
+    """What the trend draws of an asset's fused condition: its band over time, onset and projected alarm."""
+    if not doc or doc.get("state") == "learning":
+        return None
+    keys = ("state", "path", "onset_at", "projected_alarm_at", "projected_alarm_interval")
+    return {k: doc.get(k) for k in keys}
+
+
 def condition_document(asset_id: str, doc: dict[str, Any]) -> dict[str, Any]:
     """``GET /v1/assets/{asset_id}/condition`` from the fleet row's ``condition``."""
     from model.diagnosis.condition import RULE

@@ -436,6 +436,52 @@ def spectrum_figure(
 # --------------------------------------------------------------------------- trend
 
 
+CONDITION_COLOUR = "#6a3d9a"
+
+
+def _draw_condition(ax: Any, condition: Mapping[str, Any] | None, alarm: float) -> None:
+    """The fused condition on the trend: its degree and band over time, onset and projected alarm."""
+    if not condition:
+        return
+    path = [p for p in condition.get("path") or [] if _finite_float(p.get("degree_percent")) is not None]
+    if path:
+        px = mdates.date2num([_as_utc(p["at"]) for p in path])
+        band = np.array([p["interval_percent"] for p in path], dtype=float)
+        ax.fill_between(px, band[:, 0], band[:, 1], color=CONDITION_COLOUR, alpha=0.18, zorder=1, linewidth=0)
+        ax.plot(
+            px,
+            [p["degree_percent"] for p in path],
+            color=CONDITION_COLOUR,
+            linewidth=2.0,
+            zorder=6,
+            label=f"condition (fused): {condition.get('state')}",
+        )
+    if condition.get("onset_at"):
+        ax.axvline(
+            mdates.date2num(_as_utc(condition["onset_at"])),
+            color=CONDITION_COLOUR,
+            linestyle=":",
+            linewidth=1.2,
+            zorder=1,
+            label="onset (fused)",
+        )
+    if condition.get("projected_alarm_at"):
+        at = mdates.date2num(_as_utc(condition["projected_alarm_at"]))
+        span = condition.get("projected_alarm_interval") or [condition["projected_alarm_at"]] * 2
+        lo, hi = (mdates.date2num(_as_utc(t)) for t in span)
+        ax.errorbar(
+            [at],
+            [alarm],
+            xerr=[[max(at - lo, 0.0)], [max(hi - at, 0.0)]],
+            fmt="D",
+            color=CONDITION_COLOUR,
+            markersize=7,
+            capsize=4,
+            zorder=7,
+            label="alarm projected",
+        )
+
+
 @_serialised
 def render_trend_png(
     points: Iterable[Mapping[str, Any]],
@@ -447,6 +493,8 @@ def render_trend_png(
     height_px: int = 500,
     dpi: float = 100,
     baseline: Mapping[str, Any] | None = None,
+    condition: Mapping[str, Any] | None = None,
+    events: Iterable[Mapping[str, Any]] = (),
 ) -> bytes:
     """Render the outer-ring looseness trend of one asset as PNG.
 
@@ -466,7 +514,14 @@ def render_trend_png(
     baseline : dict, optional
         The asset's baseline (``{"id", "created_at", "classes"}``): its date is marked, and the points' change
         since it (``baseline_change_percent``, ``baseline_change_interval_percent``) is drawn as a second
-        series, the one the state follows.
+        series.
+    condition : dict, optional
+        The asset's fused condition (``{"state", "path": [{"at", "degree_percent", "interval_percent"}],
+        "onset_at", "projected_alarm_at", "projected_alarm_interval"}``): its degree and 90 % band over time (the
+        one the asset's state follows), its onset as a dotted line and the projected alarm as a marker on the
+        alarm line with its interval.
+    events : list of dict, optional
+        The asset's events (``{"type", "at"}``), drawn as labelled vertical lines.
         Looseness degrees [%] of the watch and alarm thresholds, drawn as
         dashed horizontal lines.
     width_px, height_px : int, optional
@@ -565,6 +620,20 @@ def render_trend_png(
                 zorder=5,
                 label="change since baseline",
             )
+        _draw_condition(ax, condition, alarm)
+        for event in events:
+            at = mdates.date2num(_as_utc(event.get("at")))
+            ax.axvline(at, color="0.2", linestyle="-.", linewidth=1.0, zorder=1)
+            ax.text(
+                at,
+                98.0,
+                f" {str(event.get('type', '')).replace('_', ' ')}",
+                rotation=90,
+                va="top",
+                ha="left",
+                fontsize=7,
+                color="0.2",
+            )
         locator = mdates.AutoDateLocator(tz=UTC)
         ax.xaxis.set_major_locator(locator)
         ax.xaxis.set_major_formatter(mdates.ConciseDateFormatter(locator, tz=UTC))
@@ -605,8 +674,10 @@ def render_trend_png(
     ax.set_ylim(0.0, 100.0)
     ax.set_ylabel("looseness degree [%]")
     title = f"{asset_id}: outer-ring looseness trend"
-    if baseline is not None:
-        title += f" (baseline {baseline.get('id')}: the state follows the change since it)"
+    if condition:
+        title += " (the state follows the fused condition)"
+    elif baseline is not None:
+        title += f" (baseline {baseline.get('id')})"
     ax.set_title(title)
     ax.grid(True, linewidth=0.3, alpha=0.5)
     return _png_bytes(fig)

@@ -551,10 +551,35 @@ class TrendBaseline(BaseModel):
     classes: list[str]
 
 
+class ConditionPoint(BaseModel):
+    at: dt.datetime
+    degree_percent: float = Field(..., description="the fused degree after the record at `at` [%]")
+    interval_percent: list[float] = Field(..., description="its 90 % interval [%]")
+
+
+class TrendCondition(BaseModel):
+    """The asset's fused condition as the trend draws it."""
+
+    state: str
+    path: list[ConditionPoint] = Field(default_factory=list, description="the fused degree's band over time")
+    onset_at: dt.datetime | None = None
+    projected_alarm_at: dt.datetime | None = None
+    projected_alarm_interval: list[dt.datetime] | None = None
+
+
+class TrendEvent(BaseModel):
+    type: str
+    at: dt.datetime
+
+
 class Trend(BaseModel):
     asset_id: str
     points: list[TrendPoint]
     baseline: TrendBaseline | None = Field(None, description="the asset's baseline, when it has one")
+    condition: TrendCondition | None = Field(
+        None, description="the condition fused over the records: its band over time, onset and projected alarm"
+    )
+    events: list[TrendEvent] = Field(default_factory=list, description="the asset's events, oldest first")
 
 
 class AssetSummary(BaseModel):
@@ -633,6 +658,9 @@ class AssetCondition(ConditionSummary):
     )
     history: list[ConditionTransition] = Field(
         default_factory=list, description="every change of state in the episode, oldest first"
+    )
+    path: list[ConditionPoint] = Field(
+        default_factory=list, description="the fused degree and its 90 % interval over the episode (≤ 200 points)"
     )
     rule: str = Field(..., description="the state rule, in one sentence")
 

@@ -68,6 +68,8 @@ RULE = (
 ONSET_STEP_DAYS = 0.5
 ONSET_POINTS_MAX = 2000
 INTERVAL_PROBABILITY = 0.90
+#: The most points of the fused degree's band over time an answer carries
+PATH_POINTS = 200
 DAY_S = 86400.0
 #: The degree grid of the answer's posterior [%]
 DEGREE_GRID = np.arange(0.0, 100.0 + 1e-9, 0.5)
@@ -111,6 +113,9 @@ class Condition:
     episode_start: float | None = None
     quality: dict[str, Any] = field(default_factory=dict)
     history: list[dict[str, Any]] = field(default_factory=list)
+    #: (time [s since the epoch], median, 90 % interval low, high [%]) after records along the episode, at most
+    #: PATH_POINTS of them: the fused degree's band over time
+    path: list[tuple[float, float, float, float]] = field(default_factory=list)
     posterior: np.ndarray | None = field(default=None, repr=False)  # on DEGREE_GRID
 
     def as_dict(self) -> dict[str, Any]:
@@ -136,6 +141,7 @@ class Condition:
             "last_at": iso(self.last_at),
             "episode_start": iso(self.episode_start),
             "quality": self.quality,
+            "path": [{"at": iso(t), "degree_percent": m, "interval_percent": [lo, hi]} for t, m, lo, hi in self.path],
         }
 
 
@@ -228,13 +234,17 @@ def fuse(
     thresholds = (("alarm", alarm_percent), ("watch", watch_percent))
     per_step = 1.0 / (DEGREE_GRID[1] - DEGREE_GRID[0])
     dt_days = (T0 / DAY_S) * R  # r t₀ [%]: d(t) = r t/DAY_S − r t₀/DAY_S
-    for e in records:
+    every = max(1, math.ceil(len(records) / PATH_POINTS))
+    path: list[tuple[float, float, float, float]] = []
+    for i, e in enumerate(records):
         # each path's degree at the record, as an index into the record's ℓ̃ on DEGREE_GRID
         table = record_log_likelihood(e, DEGREE_GRID)
         idx = np.clip(np.rint((R * (e.at_s / DAY_S) - dt_days) * per_step), 0, DEGREE_GRID.size - 1).astype(np.intp)
         log_h = log_h + RECORD_WEIGHT * table[0]
         log_path += RECORD_WEIGHT * table[idx]
         exceed = _exceedance_at(log_h, log_path, idx, thresholds, per_step)
+        if i % every == 0 or i == len(records) - 1:
+            path.append((e.at_s, *_degree_summary(log_h, log_path, idx)))
         new = _next_state(state, exceed)
         if new != state:
             history.append({"at": _iso(e.at_s), "from": state, "to": new, "diagnosis_id": e.diagnosis_id})
@@ -269,6 +279,7 @@ def fuse(
         last_at=t_last,
         episode_start=start,
         history=history,
+        path=path,
         posterior=post,
     )
     if p_loose >= 0.5:
@@ -286,6 +297,17 @@ def fuse(
             out.projected_alarm_interval = (qa[0], qa[2])
     out.quality = evidence_quality(records, now)
     return out
+
+
+def _degree_summary(log_h: float, log_path: np.ndarray, idx: np.ndarray) -> tuple[float, float, float]:
+    """The degree's median and 90 % interval after a record (``idx``: each path's degree on DEGREE_GRID)."""
+    top = max(float(log_path.max()), log_h)
+    mass = np.bincount(idx.ravel(), weights=np.exp(log_path - top).ravel(), minlength=DEGREE_GRID.size)
+    mass[0] += math.exp(log_h - top)
+    cdf = np.cumsum(mass) / mass.sum()
+    median = float(DEGREE_GRID[min(int(np.searchsorted(cdf, 0.5)), DEGREE_GRID.size - 1)])
+    lo, hi = _hdi(DEGREE_GRID, mass, INTERVAL_PROBABILITY)
+    return median, lo, hi
 
 
 def _exceedance_at(

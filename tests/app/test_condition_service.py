@@ -187,3 +187,23 @@ def test_an_asset_learns_its_baseline_and_any_arrival_order_ends_in_the_same_con
     relearned = client.get("/v1/assets/WTG-M/baseline").json()
     assert relearned["selection"]["learned"] is True and relearned["id"] != learned_m["id"]
     assert {k: _condition(client, "WTG-M")[k] for k in COMPARED} == {k: in_order[k] for k in COMPARED}
+
+
+def test_the_trend_draws_the_fused_band_and_the_events(turbine_service):
+    """The trend's JSON carries the condition's band over time and the asset's events, oldest first; its PNG
+    draws them (the image differs from the same trend without them)."""
+    from app.web.plots import render_trend_png
+
+    client = turbine_service
+    doc = client.get("/v1/assets/WTG-L/trend").json()
+    band = doc["condition"]["path"]
+    assert band and band[-1]["degree_percent"] == _condition(client, "WTG-L")["degree_percent"]
+    assert all(p["interval_percent"][0] <= p["degree_percent"] <= p["interval_percent"][1] for p in band)
+    events = client.get("/v1/assets/WTG-07/trend").json()["events"]
+    assert [(e["type"], e["at"]) for e in events] == [("maintenance", "2026-11-24T08:00:00Z")]
+    png = client.get("/v1/assets/WTG-L/trend", headers={"Accept": "image/png"})
+    assert png.status_code == 200 and png.headers["content-type"] == "image/png"
+    assert png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    bare = render_trend_png(doc["points"], asset_id="WTG-L")
+    drawn = render_trend_png(doc["points"], asset_id="WTG-L", condition=doc["condition"], events=events)
+    assert drawn != bare

@@ -150,3 +150,20 @@ def test_the_evidence_quality_says_when_records_are_few():
     assert cond.quality["level"] == "uncertain" and "few_recent_records" in cond.quality["reasons"]
     cond = c.fuse(_stream(30.0, _path(1e9, 0.0), 29, per_day=8))
     assert cond.quality["level"] == "good"
+
+
+def test_the_fused_band_over_time_ends_at_the_condition_and_rises_with_the_fit():
+    """The band the trend draws: at most PATH_POINTS points, oldest first, its last the condition's own degree and
+    interval; on a growing fit its median rises from 0 past 20 %, on a healthy turbine it stays at 0."""
+    grown = c.fuse(_stream(90.0, _path(30.0, 1.0), 31))
+    doc = grown.as_dict()
+    path = doc["path"]
+    assert 2 <= len(path) <= c.PATH_POINTS
+    assert [p["at"] for p in path] == sorted(p["at"] for p in path)
+    assert path[-1]["degree_percent"] == grown.degree_percent
+    assert path[-1]["interval_percent"] == list(grown.interval_percent)
+    medians = [p["degree_percent"] for p in path]
+    assert medians[0] == 0.0 and max(medians) > 20.0
+    assert all(p["interval_percent"][0] <= p["degree_percent"] <= p["interval_percent"][1] for p in path)
+    healthy = c.fuse(_stream(90.0, _path(1e9, 0.0), 32)).as_dict()["path"]
+    assert {p["degree_percent"] for p in healthy} == {0.0}

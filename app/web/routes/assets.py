@@ -20,7 +20,14 @@ from app.jobs.baselines import BaselineProblem, baseline_document, make_baseline
 from app.persistence import conditions
 from app.persistence import repository as repo
 from app.web.deps import AnyKey, DatabaseDep, ReadKey, SettingsDep
-from app.web.documents import asset_summary, condition_document, event_document, recent_point, trend_point
+from app.web.documents import (
+    asset_summary,
+    condition_document,
+    event_document,
+    recent_point,
+    trend_condition,
+    trend_point,
+)
 from app.web.routes.common import (
     PNG_RESPONSE,
     PROBLEM_RESPONSES,
@@ -72,18 +79,26 @@ async def get_trend(
     png = wants_png(request)
     rows = await db.read(repo.trend_rows, asset_id, since, until, limit)
     base = await db.read(repo.get_baseline, asset_id)
+    asset = await db.read(repo.get_asset, asset_id)
+    events = await db.read(repo.list_events, asset_id, since, until, 1000)
     points = [trend_point(row) for row in rows]
     if not points and not png:
         raise Problem(404, f"no diagnoses of asset {asset_id!r}")
     baseline = (
         {"id": base.id, "created_at": base.created_at, "classes": sorted(base.classes)} if base is not None else None
     )
+    condition = trend_condition(asset.condition if asset is not None else None)
+    marks = [{"type": e.type, "at": e.at} for e in sorted(events, key=lambda e: e.at)]
     if png:
         from app.web.plots import render_trend_png
 
-        image = await asyncio.to_thread(render_trend_png, points, asset_id=asset_id, baseline=baseline)
+        image = await asyncio.to_thread(
+            render_trend_png, points, asset_id=asset_id, baseline=baseline, condition=condition, events=marks
+        )
         return Response(image, media_type="image/png")
-    return Trend.model_validate({"asset_id": asset_id, "points": points, "baseline": baseline})
+    return Trend.model_validate(
+        {"asset_id": asset_id, "points": points, "baseline": baseline, "condition": condition, "events": marks}
+    )
 
 
 #: the most assets of one ``GET /v1/assets/trends`` (its URL stays under 8 KiB: 100 ids of 64 characters)
