@@ -37,6 +37,8 @@ from app.persistence.learning import LEARN_RECORDS, is_learned, learning_status
 from model.diagnosis import condition as cond
 from model.diagnosis.baseline import MIN_RECORDS
 
+#: The order of a condition's state, most severe first (the fleet's ``sort=-condition``); 0: not computed
+CONDITION_RANK: dict[str, int] = {"alarm": 4, "watch": 3, "normal": 2, "learning": 1}
 _EVIDENCE = "planetscope.evidence"
 _CONDITIONS = "planetscope.conditions"
 
@@ -218,6 +220,6 @@ def refresh_conditions(session: Session, asset_ids: Iterable[str]) -> None:
         session.execute(
             update(AssetRow)
             .where(AssetRow.asset_id == asset_id)
-            .values(condition=doc, condition_state=doc["state"])
+            .values(condition=doc, condition_state=doc["state"], condition_rank=CONDITION_RANK.get(doc["state"], 0))
             .execution_options(synchronize_session=False)
         )

@@ -140,10 +140,14 @@ class AssetRow(Base):
     #: its state: learning, normal, watch or alarm
     condition: Mapped[dict | None] = mapped_column(JSON, nullable=True)
     condition_state: Mapped[str | None] = mapped_column(String(16), nullable=True)
+    #: the sort key of the condition (app.persistence.conditions.CONDITION_RANK): alarm 4, watch 3, normal 2,
+    #: learning 1, not computed 0
+    condition_rank: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
     __table_args__ = (
         Index("ix_assets_severity", "state_rank", "degree_rank", "asset_id"),
         Index("ix_assets_degree", "degree_rank", "state_rank", "asset_id"),
         Index("ix_assets_latest", "latest_measured_at", "asset_id"),
+        Index("ix_assets_condition", "condition_rank", "state_rank", "degree_rank", "asset_id"),
     )
 
 

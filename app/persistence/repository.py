@@ -415,6 +415,7 @@ SORT_KEYS: dict[str, Any] = {
     "latest_measured_at": AssetRow.latest_measured_at,
     "diagnoses": AssetRow.diagnoses,
     "cause": func.coalesce(AssetRow.cause, ""),
+    "condition": AssetRow.condition_rank,
 }
 _TIES = ((AssetRow.state_rank, True), (AssetRow.degree_rank, True), (AssetRow.asset_id, False))
 
@@ -472,6 +473,7 @@ def fleet(
             "latest_measured_at": asset.latest_measured_at.isoformat(),
             "diagnoses": asset.diagnoses,
             "cause": asset.cause or "",
+            "condition": asset.condition_rank,
         }
         names = [sort.lstrip("-"), *("state", "degree", "asset_id")]
         return {"s": sort, "k": [values[n] for n in dict.fromkeys(names)]}

@@ -278,6 +278,8 @@ FleetSort = Literal[
     "-diagnoses",
     "cause",
     "-cause",
+    "condition",
+    "-condition",
 ]
 
 

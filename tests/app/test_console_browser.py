@@ -272,8 +272,10 @@ def test_sign_in_and_the_fleet(page, console, artifacts):
     assets = table.locator("tbody tr").evaluate_all("rows => rows.map(r => r.dataset.asset)")
     assert assets == ["WTG-01", "WTG-02"], assets  # WTG-01 (alarm) first; WTG-09 is not this key's
     watch = table.locator("tr[data-asset='WTG-01']")
-    assert watch.locator(".badge").inner_text() == "alarm"
-    assert "%" in watch.locator("td").nth(1).inner_text()
+    assert watch.locator("td").nth(1).locator(".badge").inner_text() == "alarm"
+    # its condition: no baseline yet (the asset learns one from eight records a class), so learning
+    assert watch.locator("td.condition .badge").inner_text() == "learning"
+    assert "%" in watch.locator("td").nth(2).inner_text()
     assert watch.locator("svg.sparkline circle").count() == 1
     assert page.locator("#who").inner_text().startswith("Key engineer")
     # the key is in this tab's sessionStorage and nowhere else
@@ -704,9 +706,9 @@ def test_a_fleet_of_10000_assets_opens_with_its_alarm_on_top_in_a_few_requests(b
             expect(rows.first).to_have_attribute("data-asset", alarm, timeout=TIMEOUT_MS)  # a busy CI machine
             loaded = time.monotonic() - started
             expect(rows).to_have_count(100)
-            assert rows.first.locator(".badge").inner_text() == "alarm"
+            assert rows.first.locator("td").nth(1).locator(".badge").inner_text() == "alarm"
             assert rows.first.locator("svg.sparkline circle").count() == 1
-            assert "62.0 %" in rows.first.locator("td").nth(1).inner_text()
+            assert "62.0 %" in rows.first.locator("td").nth(2).inner_text()
             expect(tab.locator(".summary")).to_have_text("10,000 assets: 1 alarm, 9,999 normal")
             expect(tab.locator(".pager-position")).to_have_text("1–100 of 10,000")
             # the sign-in's session, then the fleet's page and its sparklines

@@ -190,6 +190,44 @@ def test_every_sort_pages_through_the_fleet_in_its_order(fleet_service, sort):
     assert {a["total"] for a in answers} == {len(SMALL)}
 
 
+@pytest.mark.parametrize("sort", ["condition", "-condition"])
+def test_the_condition_sort_pages_through_the_fleet_in_its_order(fleet_service, sort):
+    """By the fused condition's state (alarm, watch, normal, learning, not computed), ties as every sort's: pages
+    of 4 without a gap or a repeat, in the order worked out here from what the service serves."""
+    from sqlalchemy import update
+
+    from app.persistence.conditions import CONDITION_RANK
+    from app.persistence.db import AssetRow
+
+    client = fleet_service
+    # conditions as the service keeps them (the seeded diagnoses carry no change likelihood): one watch, a few
+    # learning, the rest not computed
+    with client.app.state.writer() as session:
+        for asset_id, state in (("T-05", "watch"), ("T-00", "learning"), ("T-03", "learning"), ("T-11", "normal")):
+            session.execute(
+                update(AssetRow)
+                .where(AssetRow.asset_id == asset_id)
+                .values(
+                    condition={"state": state, "records": 0},
+                    condition_state=state,
+                    condition_rank=CONDITION_RANK[state],
+                )
+            )
+        session.commit()
+    items, _ = _all_pages(client, asset_prefix="T", sort=sort, limit=4)
+    assert len(items) == len(SMALL)
+    by_default = {a["asset_id"]: i for i, a in enumerate(_all_pages(client, asset_prefix="T", limit=100)[0])}
+
+    def rank(a: dict) -> int:
+        return CONDITION_RANK.get((a.get("condition") or {}).get("state"), 0)
+
+    # the default order is the ties' order (state, degree, id): within a condition rank the pages keep it
+    expected = sorted(items, key=lambda a: (-rank(a) if sort.startswith("-") else rank(a), by_default[a["asset_id"]]))
+    assert [a["asset_id"] for a in items] == [a["asset_id"] for a in expected]
+    assert {rank(a) for a in items} == {0, 1, 2, 3}
+    assert (items[0]["asset_id"] if sort.startswith("-") else items[-1]["asset_id"]) == "T-05"
+
+
 def test_the_default_sort_is_the_most_severe_first(fleet_service):
     items, _ = _all_pages(fleet_service, asset_prefix="T")
     assert [a["asset_id"] for a in items] == _expected("-state", SMALL)

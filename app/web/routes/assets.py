@@ -111,6 +111,7 @@ _CURSOR_TYPES: dict[str, tuple[type, ...]] = {
     "latest_measured_at": (str,),
     "diagnoses": (int,),
     "cause": (str,),
+    "condition": (int,),
 }
 
 

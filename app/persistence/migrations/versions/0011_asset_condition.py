@@ -1,5 +1,6 @@
 """The asset's condition fused over its records: each done diagnosis's change likelihood (condition_evidence),
-and the fused condition on the fleet table (assets.condition, assets.condition_state). Existing diagnoses
+and the fused condition on the fleet table (assets.condition, assets.condition_state, its sort key
+assets.condition_rank). Existing diagnoses
 carry no likelihood (they were analysed before it existed): `planetscope reanalyze` gives them one.
 
 Revision ID: 0011
@@ -38,10 +39,16 @@ def upgrade() -> None:
     with op.batch_alter_table("assets", schema=None) as batch_op:
         batch_op.add_column(sa.Column("condition", sa.JSON(), nullable=True))
         batch_op.add_column(sa.Column("condition_state", sa.String(length=16), nullable=True))
+        batch_op.add_column(sa.Column("condition_rank", sa.Integer(), nullable=False, server_default="0"))
+    op.create_index(
+        "ix_assets_condition", "assets", ["condition_rank", "state_rank", "degree_rank", "asset_id"], unique=False
+    )
 
 
 def downgrade() -> None:
+    op.drop_index("ix_assets_condition", table_name="assets")
     with op.batch_alter_table("assets", schema=None) as batch_op:
+        batch_op.drop_column("condition_rank")
         batch_op.drop_column("condition_state")
         batch_op.drop_column("condition")
     op.drop_index("ix_condition_evidence_asset", table_name="condition_evidence")

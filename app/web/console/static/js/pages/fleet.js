@@ -23,9 +23,17 @@ const SORTS = {
   cause: { key: "cause", dir: 1 },
   time: { key: "latest_measured_at", dir: -1 },
   count: { key: "diagnoses", dir: -1 },
+  condition: { key: "condition", dir: -1 },
 };
 
 const stateLabel = (state) => STATE_LABELS[state] || state;
+
+/** The asset's condition fused over its records: its state, and its degree once it has one. */
+function conditionCell(c) {
+  if (!c) return h("span", { class: "muted" }, "—");
+  return [stateBadge(c.state), c.degree_percent !== null && c.degree_percent !== undefined
+    ? h("span", { class: "muted" }, ` ${percent(c.degree_percent)}`) : null];
+}
 
 /** The sort of ``?sort=``: the service's own (``-degree``: descending, ``asset_id``: ascending), or a column's
  * name (``asset``, ``time``, ``count``) in that column's first direction. */
@@ -83,6 +91,7 @@ export async function renderFleet(root, _params, query) {
 
   const columns = [
     { key: "asset", label: "Asset" },
+    { key: "condition", label: "Condition" },
     { key: "state", label: "State" },
     { key: "degree", label: "Degree (90 % interval)" },
     { key: "cause", label: "Most likely cause" },
@@ -135,6 +144,7 @@ export async function renderFleet(root, _params, query) {
     const href = `/console/assets/${encodeURIComponent(s.asset_id)}`;
     return h("tr", { dataset: { asset: s.asset_id, state: s.state || "" } },
       h("th", { scope: "row" }, h("a", { href }, s.asset_id)),
+      h("td", { class: "condition" }, conditionCell(s.condition)),
       h("td", null, stateBadge(s.state)),
       h("td", { class: "num" }, percent(s.degree_percent),
         Array.isArray(s.interval_percent) ? h("span", { class: "muted" }, ` (${interval(s.interval_percent)})`) : null),
