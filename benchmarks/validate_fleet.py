@@ -118,6 +118,8 @@ def _likelihood(prepared: Any, banks: Any, doc: dict[str, Any], features: dict[s
     if not base.get("covered"):
         return {"covered": False, "quality": (s.quality or {}).get("level", "good")}
     lk = base["likelihood"]
+    if lk.get("log") is None:  # no degree with a finite likelihood: the record tells the condition nothing
+        return {"covered": False, "quality": (s.quality or {}).get("level", "good")}
     return {
         "covered": True,
         "log": np.array([-np.inf if v is None else v for v in lk["log"]]),
