@@ -85,12 +85,22 @@ def _init(cache_dir: str) -> None:
 
 
 def _analysed(world: Any, turbine: Any, rng: np.random.Generator, looseness: dict[int, float] | None) -> Any:
-    """One signal-level record at rated power, analysed as the service would (told the SCADA speed and power)."""
-    from model.diagnosis.chain import prepare
+    """One signal-level record at rated power, analysed as the service would (told the SCADA speed and power);
+    a record the service would refuse (no planet-pass line out of the noise: a 422) is drawn again, as a SCADA
+    integration would post the next one."""
+    from model.diagnosis.chain import finish, prepare
+    from model.errors import InputError
 
-    r = world.draw_record(turbine, rng, power_kw=float(rng.uniform(*POWER)), looseness=looseness)
-    prepared = prepare(r.samples, r.fs_hz, vf.NOMINAL, speed_rpm=r.told_speed_rpm, power_kw=r.told_power_kw)
-    return prepared, vf._banks(prepared)
+    for _ in range(10):
+        r = world.draw_record(turbine, rng, power_kw=float(rng.uniform(*POWER)), looseness=looseness)
+        try:
+            prepared = prepare(r.samples, r.fs_hz, vf.NOMINAL, speed_rpm=r.told_speed_rpm, power_kw=r.told_power_kw)
+            banks = vf._banks(prepared)
+            finish(prepared, banks)
+        except InputError:
+            continue
+        return prepared, banks
+    raise RuntimeError("ten records in a row refused")
 
 
 def _reading(prepared: Any, name: str) -> Any:
@@ -109,11 +119,15 @@ def _likelihood(prepared: Any, banks: Any, doc: dict[str, Any], features: dict[s
     """The change's likelihood of a record (its features replaced by ``features`` when given), judged against
     the baseline ``doc`` by the service's code; with the record's quality level."""
     from model.diagnosis.severity import estimate_severity
+    from model.errors import InputError
 
     matching = prepared.matching
     if features is not None:
         matching = dataclasses.replace(matching, features=features)
-    s = estimate_severity(matching, banks, power_given=True, baseline=doc, record_reasons=prepared.record_reasons)
+    try:
+        s = estimate_severity(matching, banks, power_given=True, baseline=doc, record_reasons=prepared.record_reasons)
+    except InputError:  # refused, as the service would (a 422): not a record of the condition
+        return {"covered": False, "quality": "bad"}
     base = s.baseline or {}
     if not base.get("covered"):
         return {"covered": False, "quality": (s.quality or {}).get("level", "good")}
@@ -235,6 +249,9 @@ def run_turbine(job: Job) -> dict[str, Any]:
         for g, entries in pool.items()
         if entries
     }
+    if not any(pool.values()):
+        out["refused"] = True  # every pooled record refused: nothing the condition could fuse
+        return out
     # the year
     base_days = np.arange(0.0, job.days, 1.0 / job.per_day)
     days = np.sort(np.clip(base_days + rng.uniform(-0.02, 0.02, base_days.size), 0.0, job.days))
@@ -252,7 +269,8 @@ def run_turbine(job: Job) -> dict[str, Any]:
             continue
         if maintenance_day is not None and maintenance_day <= t < relearn_until:
             continue  # the new learning window after the maintenance event
-        g = float(GRID[int(np.argmin(np.abs(GRID - d)))]) if job.loose else 0.0
+        filled = np.array([g for g in pool if pool[g]])
+        g = float(filled[int(np.argmin(np.abs(filled - d)))])
         choice = pool[g][int(rng.integers(len(pool[g])))]
         quality = "bad" if trouble is not None and trouble <= t < trouble + 3.0 else choice["quality"]
         evidence.append(
@@ -363,8 +381,8 @@ def world_report(name: str, rows: list[dict[str, Any]], days: float) -> list[str
     lines = [f"## {name} world", ""]
     lines += [
         f"{len(rows)} turbines: {len(healthy)} healthy ({years:.1f} turbine-years; "
-        f"{sum(1 for r in healthy if r['maintenance_day'] is not None)} with a maintenance event, "
-        f"{sum(1 for r in rows if r['sensor_trouble_day'] is not None)} with three days of clipped records), "
+        f"{sum(1 for r in healthy if r.get('maintenance_day') is not None)} with a maintenance event, "
+        f"{sum(1 for r in rows if r.get('sensor_trouble_day') is not None)} with three days of clipped records), "
         f"{len(loose)} developing looseness; {sum(1 for r in rows if r.get('refused'))} whose baseline could not "
         f"be learned from 24 records. {sum(r.get('records', 0) for r in rows)} records fused.",
         "",
@@ -434,7 +452,8 @@ def world_report(name: str, rows: list[dict[str, Any]], days: float) -> list[str
             "|---|---|---|",
         ]
         for g in (0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0):
-            vals = [r["pool"][g] for r in loose if g in r.get("pool", {})]
+            pools = [{float(k): v for k, v in r.get("pool", {}).items()} for r in loose]
+            vals = [p[g] for p in pools if g in p]
             if vals:
                 lines.append(
                     f"| {g:.0f} | {np.median(vals):.1f} | {np.percentile(vals, 10):.1f}–{np.percentile(vals, 90):.1f} |"
@@ -492,19 +511,30 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--processes", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--cache", default=vf.DEFAULT_CACHE)
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    parser.add_argument("--raw", type=Path, default=None, help="keep every turbine's outcome here (JSON)")
+    parser.add_argument("--from-raw", type=Path, default=None, help="report the outcomes of an earlier --raw")
     args = parser.parse_args(argv)
     worlds = vf.WORLDS if args.world == "both" else (args.world,)
     wall = time.time()
     jobs = [j for w in worlds for j in jobs_for(w, args.split, args.turbines, args.days, args.per_day, args.check)]
-    # warm the bank first, in this process (the workers then only read it)
-    _init(args.cache)
+    import json
+
     results: list[dict[str, Any]] = []
-    with multiprocessing.get_context("spawn").Pool(args.processes, initializer=_init, initargs=(args.cache,)) as pool:
-        for i, r in enumerate(pool.imap_unordered(run_turbine, jobs), 1):
-            results.append(r)
-            if sys.stderr.isatty():
-                print(f"\r{i}/{len(jobs)} turbines", end="", file=sys.stderr, flush=True)
-    minutes = (time.time() - wall) / 60.0
+    if args.from_raw is not None:
+        saved = json.loads(args.from_raw.read_text())
+        results, minutes = saved["results"], saved["minutes"]
+    else:
+        _init(args.cache)
+        with multiprocessing.get_context("spawn").Pool(
+            args.processes, initializer=_init, initargs=(args.cache,)
+        ) as pool:
+            for i, r in enumerate(pool.imap_unordered(run_turbine, jobs), 1):
+                results.append(r)
+                if sys.stderr.isatty():
+                    print(f"\r{i}/{len(jobs)} turbines", end="", file=sys.stderr, flush=True)
+        minutes = (time.time() - wall) / 60.0
+        if args.raw is not None:
+            args.raw.write_text(json.dumps({"results": results, "minutes": minutes}, default=float))
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
     from benchmarks.machine import cpu_model
 
