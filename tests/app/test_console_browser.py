@@ -301,7 +301,7 @@ def test_sign_in_and_the_fleet(page, console, artifacts):
     expect(table.locator("tbody tr").first).to_have_attribute("data-asset", "WTG-01")
     assert table.locator("tbody tr").evaluate_all("rows => rows.map(r => r.dataset.asset)") == ["WTG-01", "WTG-02"]
 
-    order = tab_order(page, 12, "#fleet-table")
+    order = tab_order(page, 13, "#fleet-table")
     for wanted in (
         "Skip to content",
         "Fleet",
@@ -311,6 +311,7 @@ def test_sign_in_and_the_fleet(page, console, artifacts):
         "state-filter",
         "asset-search",
         "asset",
+        "condition",
         "state",
     ):
         assert wanted in order, (wanted, order)
