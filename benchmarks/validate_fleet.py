@@ -264,12 +264,12 @@ def run_turbine(job: Job) -> dict[str, Any]:
     relearn_until = None
     if maintenance_day is not None:
         relearn_until = maintenance_day + 8.0 / job.per_day
+    filled = np.array([g for g in pool if pool[g]])
     for i, (t, d) in enumerate(zip(days, degree, strict=True)):
         if t < start_day:
             continue
         if maintenance_day is not None and maintenance_day <= t < relearn_until:
             continue  # the new learning window after the maintenance event
-        filled = np.array([g for g in pool if pool[g]])
         g = float(filled[int(np.argmin(np.abs(filled - d)))])
         choice = pool[g][int(rng.integers(len(pool[g])))]
         quality = "bad" if trouble is not None and trouble <= t < trouble + 3.0 else choice["quality"]
@@ -294,7 +294,6 @@ def run_turbine(job: Job) -> dict[str, Any]:
     else:
         history = full.history
     out.update(
-        k_gamma=None,
         onset=onset if job.loose else None,
         reach=reach if job.loose else None,
         exponent=p if job.loose else None,
@@ -551,10 +550,17 @@ def main(argv: list[str] | None = None) -> int:
         "",
         (__doc__ or "").split("\n\n", 1)[1].strip(),
         "",
-        f"The split: **{args.split}** (benchmarks/seeds.py). No constant of the condition (docs/model.md § 8.5: the "
-        "onset rate, the growth-rate range, the unexplained share, the record weight 1, the state rule's 0.5 and "
-        "0.1) was set on any report of this script; they were chosen before it was first run, on the synthetic "
-        "records of tests/diagnosis/test_condition.py.",
+        f"The split: **{args.split}** (benchmarks/seeds.py). No constant, rule or tolerance of the estimator moved "
+        "because of a figure of this script, on either split: the condition's (docs/model.md § 8.5: the onset "
+        "rate, the growth-rate range and its 96 values, the half-day onset grid, the unexplained share, the record "
+        "weight 1, the state rule's 0.5 and 0.1) were chosen before it was first run, on the synthetic records of "
+        "tests/diagnosis/test_condition.py (the growth grid went from 48 to 96 values and the onset step from a "
+        "quarter to half a day there, for those tests' interval and run time); the learned baseline's 8 records "
+        "per class was chosen a priori (docs/api.md § Condition); the change's floor of a tenth of its spread "
+        "(CHANGE_FLOOR) on a record identical to its baseline's (tests/diagnosis/test_baseline.py). One run on "
+        "the tuning split (24 turbines a world) came before the held-out run and changed nothing of the estimator; "
+        "it found three faults of this script (a record without a finite likelihood, a refused record, a report "
+        "key), mended before the held-out run.",
         "",
         "What these figures say and why, and what would move them: docs/notes/fleet-validation-2026-12-24.md "
         "(a study note of the first held-out run).",

@@ -22,6 +22,15 @@ EARLIEST = dt.datetime(1900, 1, 1, tzinfo=dt.UTC)
 LATEST = dt.datetime(9000, 1, 1, tzinfo=dt.UTC)
 
 
+def iso_utc(value: dt.datetime | None) -> str | None:
+    """``value`` as the service writes a time: ISO 8601 in UTC with ``Z`` (a naive stamp, as SQLite gives one
+    back, is UTC); None stays None."""
+    if value is None:
+        return None
+    aware = value if value.tzinfo else value.replace(tzinfo=dt.UTC)
+    return aware.astimezone(dt.UTC).isoformat().replace("+00:00", "Z")
+
+
 def in_utc(value: dt.datetime) -> dt.datetime | None:
     """``value`` in UTC, or None when it has no zone or lies outside [EARLIEST, LATEST)."""
     if value.tzinfo is None or value.utcoffset() is None:

@@ -25,6 +25,7 @@ import numpy as np
 from sqlalchemy import delete, func, insert, select, update
 from sqlalchemy.orm import Session
 
+from app.core.times import iso_utc
 from app.persistence.db import (
     AssetEventRow,
     AssetRow,
@@ -142,7 +143,7 @@ def compute(session: Session, asset_id: str) -> dict[str, Any]:
             "(PUT /v1/assets/{asset_id}/baseline)",
         }
         out: dict[str, Any] = cond.fuse([], learning=learning).as_dict()
-        out.update(baseline_id=None, episode_start=_iso(start))
+        out.update(baseline_id=None, episode_start=iso_utc(start))
         return out
     references = class_windows(session, baseline)
     query = select(ConditionEvidenceRow).where(
@@ -179,7 +180,7 @@ def compute(session: Session, asset_id: str) -> dict[str, Any]:
         learning["covered"] = sorted(baseline.classes or {})
     result = cond.fuse(evidence, episode_start_s=_epoch(start) if start else None, learning=learning)
     out = dict(result.as_dict())
-    out.update(baseline_id=baseline.id, episode_start=_iso(start), history=result.history)
+    out.update(baseline_id=baseline.id, episode_start=iso_utc(start), history=result.history)
     return out
 
 
@@ -200,12 +201,6 @@ def class_windows(session: Session, baseline: BaselineRow) -> dict[str, tuple[st
         )
         for name, c in classes.items()
     }
-
-
-def _iso(t: dt.datetime | None) -> str | None:
-    if t is None:
-        return None
-    return (t if t.tzinfo else t.replace(tzinfo=dt.UTC)).isoformat().replace("+00:00", "Z")
 
 
 def refresh_conditions(session: Session, asset_ids: Iterable[str]) -> None:

@@ -28,6 +28,7 @@ from typing import Any
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from app.core.times import iso_utc
 from app.persistence.baserows import lock_baseline, retire
 from app.persistence.db import AssetEventRow, BaselineRow, ConditionEvidenceRow, DiagnosisRow, JobRow
 from app.persistence.jobrows import ACTIVE, JobKind, JobStatus, new_id
@@ -58,17 +59,11 @@ def relearn_start(session: Session, asset_id: str) -> dt.datetime | None:
     )
 
 
-def _readings(rows: list[DiagnosisRow]) -> tuple[dict[str, list[bl.Reading]], str | None, int]:
-    """The records' readings by operating class (those of the first record's gearbox; records that cannot serve
-    left out), the gearbox hash and its planet count."""
-    classes, chosen, planets, _ = _readings_rated(rows)
-    return classes, chosen, planets
-
-
 def _readings_rated(
     rows: list[DiagnosisRow],
 ) -> tuple[dict[str, list[bl.Reading]], str | None, int, tuple[float, float] | None]:
-    """:func:`_readings` and the gearbox's rated speed [rpm] and power [kW]."""
+    """The records' readings by operating class (those of the first record's gearbox; records that cannot serve
+    left out), the gearbox hash, its planet count, and its rated speed [rpm] and power [kW]."""
     from model.diagnosis.templates import gearbox_hash
     from model.physics.parameters import resolve_gearbox
 
@@ -127,11 +122,11 @@ def learning_status(session: Session, asset_id: str) -> dict[str, Any]:
     """What learning still needs, per class the asset's records have visited: ``{"records_per_class",
     "classes": {class: records still needed}}`` (a learned class: 0)."""
     start = relearn_start(session, asset_id)
-    by_class, _, planets = _readings(_episode_rows(session, asset_id, start))
+    by_class, _, planets, _ = _readings_rated(_episode_rows(session, asset_id, start))
     learned, needed = learn_classes(by_class, planets) if by_class else ({}, {})
     return {
         "records_per_class": LEARN_RECORDS,
-        "since": start.isoformat().replace("+00:00", "Z") if start else None,
+        "since": iso_utc(start),
         "classes": {**{k: 0 for k in learned}, **needed},
     }
 
@@ -170,7 +165,7 @@ def learn(session: Session, asset_id: str) -> list[str]:
         gearbox_hash=box_hash,
         selection={
             "learned": True,
-            "since": start.isoformat().replace("+00:00", "Z") if start else None,
+            "since": iso_utc(start),
             "records_per_class": LEARN_RECORDS,
         },
         classes={name: c.to_json() for name, c in learned.items()},
