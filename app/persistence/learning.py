@@ -276,7 +276,10 @@ def learn_after(session: Session, row: DiagnosisRow) -> list[str]:
     window that was judged against another reference (its job started before the baseline it now has was
     committed) is queued to be judged again: so the last of concurrent jobs leaves no record judged against a
     baseline that is gone."""
-    current = session.scalar(select(BaselineRow).where(BaselineRow.asset_id == row.asset_id))
+    # under the baseline's lock, always: a concurrent transaction that is replacing the baseline commits first,
+    # so this record is checked against the baseline that stands (read without it, a record judged against the
+    # one replaced stayed so on PostgreSQL: the other transaction skipped it while its job still ran)
+    current = lock_baseline(session, row.asset_id)
     if current is not None and not is_learned(current):
         return []
     queued: list[str] = []
