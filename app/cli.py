@@ -874,6 +874,109 @@ def _cmd_events_list(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_webhooks_add(args: argparse.Namespace) -> int:
+    """Subscribe a receiver, as ``POST /v1/webhooks`` does; prints the webhook with its secret, this once."""
+    from pydantic import ValidationError
+
+    from app.core import netguard
+    from app.persistence import outbox
+    from app.web.routes.webhooks import webhook_document
+    from app.web.schemas import WebhookRequest
+
+    events = [e.strip() for e in args.events.split(",") if e.strip()]
+    assets = [a.strip() for a in args.assets.split(",") if a.strip()] if args.assets else None
+    try:  # the route's own body: the types, the asset selectors, the lengths
+        WebhookRequest(
+            url=args.url, events=events, asset_ids=assets, min_state=args.min_state, description=args.description
+        )
+    except ValidationError as exc:
+        error = exc.errors()[0]
+        flag = {"url": "URL", "events": "--events", "asset_ids": "--assets"}.get(
+            str(error["loc"][0]), "--" + str(error["loc"][0])
+        )
+        print(f"error: {flag}: {error['msg']}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        netguard.resolve(args.url, settings().webhook_networks)
+    except netguard.UnsafeURL as exc:
+        print(f"error: URL: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    sessions, engine = _database()
+    try:
+        with sessions() as session:
+            row = outbox.create_webhook(
+                session, args.url, events, assets, args.min_state, args.description, "command line"
+            )
+            print(json.dumps(webhook_document(row, secret=True).model_dump(mode="json"), indent=2))
+    finally:
+        engine.dispose()
+    return 0
+
+
+def _cmd_webhooks_list(args: argparse.Namespace) -> int:
+    from app.persistence import outbox
+    from app.web.routes.webhooks import _counts, webhook_document
+
+    sessions, engine = _database()
+    try:
+        with sessions() as session:
+            docs = [
+                webhook_document(r, deliveries=_counts(session, r.id)).model_dump(mode="json")
+                for r in outbox.list_webhooks(session)
+            ]
+            print(json.dumps(docs, indent=2))
+    finally:
+        engine.dispose()
+    return 0
+
+
+def _cmd_webhooks_rm(args: argparse.Namespace) -> int:
+    from app.persistence import outbox
+
+    sessions, engine = _database()
+    try:
+        with sessions() as session:
+            if not outbox.delete_webhook(session, args.webhook):
+                print(f"error: WEBHOOK: no webhook {args.webhook!r}", file=sys.stderr)
+                return EXIT_BAD_INPUT
+    finally:
+        engine.dispose()
+    return 0
+
+
+def _cmd_webhooks_deliveries(args: argparse.Namespace) -> int:
+    from app.persistence import outbox
+    from app.web.routes.webhooks import delivery_document
+
+    sessions, engine = _database()
+    try:
+        with sessions() as session:
+            if outbox.get_webhook(session, args.webhook) is None:
+                print(f"error: WEBHOOK: no webhook {args.webhook!r}", file=sys.stderr)
+                return EXIT_BAD_INPUT
+            rows = outbox.list_deliveries(session, args.webhook, args.status, args.limit)
+            print(json.dumps([delivery_document(d, n).model_dump(mode="json") for d, n in rows], indent=2))
+    finally:
+        engine.dispose()
+    return 0
+
+
+def _cmd_webhooks_redeliver(args: argparse.Namespace) -> int:
+    from app.persistence import outbox
+
+    sessions, engine = _database()
+    try:
+        with sessions() as session:
+            row = outbox.redeliver(session, args.webhook, args.delivery)
+            if row is None:
+                print(f"error: DELIVERY: no delivery {args.delivery!r} of webhook {args.webhook!r}", file=sys.stderr)
+                return EXIT_BAD_INPUT
+            print(json.dumps({"id": row.id, "status": row.status}, indent=2))
+    finally:
+        engine.dispose()
+    return 0
+
+
 def _cmd_asset_show(args: argparse.Namespace) -> int:
     """Print an asset's fleet row and its fused condition (``GET /v1/assets`` item and
     ``GET /v1/assets/{asset_id}/condition``) as JSON; exit 2 naming the asset when it has no diagnosis."""
@@ -1260,6 +1363,40 @@ def build_parser() -> argparse.ArgumentParser:
     elist.add_argument("--until", default=None, help="before this time")
     elist.add_argument("--limit", type=_positive(int), default=100, help="at most this many (default 100)")
     elist.set_defaults(func=_cmd_events_list)
+    hooks = sub.add_parser(
+        "webhooks",
+        help="the receivers the service notifies (asset state changes, bad records, silent assets, failures)",
+        description="Subscribe, list and remove webhooks, and read or redeliver their deliveries, as /v1/webhooks "
+        "does. Works on the database of PLANETSCOPE_DATA_DIR / PLANETSCOPE_DATABASE_URL; the running service "
+        "delivers.",
+    )
+    hsub = hooks.add_subparsers(dest="webhooks_command", required=True)
+    hadd = hsub.add_parser("add", help="subscribe a URL; prints its signing secret, once")
+    hadd.add_argument("url", metavar="URL", help="the receiver (http:// or https://, a public address unless allowed)")
+    hadd.add_argument(
+        "--events",
+        required=True,
+        help="comma-separated types: asset.state_changed, record.quality_bad, asset.silent, diagnosis.failed, "
+        "job.failed",
+    )
+    hadd.add_argument("--assets", default=None, help="comma-separated asset ids or prefixes ending in * (default: all)")
+    hadd.add_argument("--min-state", choices=("normal", "watch", "alarm"), default=None)
+    hadd.add_argument("--description", default=None)
+    hadd.set_defaults(func=_cmd_webhooks_add)
+    hlist = hsub.add_parser("list", help="the webhooks and their deliveries by status (JSON; no secrets)")
+    hlist.set_defaults(func=_cmd_webhooks_list)
+    hrm = hsub.add_parser("rm", help="remove a webhook and its deliveries")
+    hrm.add_argument("webhook", metavar="WEBHOOK")
+    hrm.set_defaults(func=_cmd_webhooks_rm)
+    hdel = hsub.add_parser("deliveries", help="a webhook's deliveries, newest first (JSON)")
+    hdel.add_argument("webhook", metavar="WEBHOOK")
+    hdel.add_argument("--status", choices=("pending", "delivered", "dead"), default=None)
+    hdel.add_argument("--limit", type=_positive(int), default=100)
+    hdel.set_defaults(func=_cmd_webhooks_deliveries)
+    hre = hsub.add_parser("redeliver", help="deliver a dead or delivered notification again")
+    hre.add_argument("webhook", metavar="WEBHOOK")
+    hre.add_argument("delivery", metavar="DELIVERY")
+    hre.set_defaults(func=_cmd_webhooks_redeliver)
     keys = sub.add_parser("keys", help="API keys of the service (PLANETSCOPE_API_KEYS_FILE)")
     ksub = keys.add_subparsers(dest="keys_command", required=True)
     create = ksub.add_parser("create", help="add a key and print it once")

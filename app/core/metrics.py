@@ -49,6 +49,12 @@ class Metrics:
             "wall seconds spent simulating (templates and reference simulations)",
             registry=self.registry,
         )
+        self.webhook_deliveries = Counter(
+            "planetscope_webhook_deliveries",
+            "webhook delivery attempts by outcome (delivered, retry, dead: dead-lettered)",
+            ["outcome"],
+            registry=self.registry,
+        )
         self._gate_waiting = 0
 
     def queue_depth_hint(self, waiting: int) -> None:
@@ -74,6 +80,23 @@ class Metrics:
                 waiting = GaugeMetricFamily("planetscope_pool_waiting_tasks", "tasks waiting for a worker process")
                 waiting.add_metric([], metrics._gate_waiting)
                 yield waiting
+
+        self.registry.register(_Collector())
+
+    def add_delivery_gauges(self, counts: Callable[[], dict[str, int]]) -> None:
+        """The stored webhook deliveries by status (pending, delivered, dead), read at each scrape: the dead
+        letters' alert rule reads ``planetscope_webhook_deliveries_stored{status="dead"}``."""
+
+        class _Collector:
+            def collect(self) -> Any:
+                stored = GaugeMetricFamily(
+                    "planetscope_webhook_deliveries_stored",
+                    "stored webhook deliveries by status (dead: dead-lettered, redeliverable)",
+                    labels=["status"],
+                )
+                for status, n in sorted(counts().items()):
+                    stored.add_metric([status], n)
+                yield stored
 
         self.registry.register(_Collector())
 

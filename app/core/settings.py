@@ -118,6 +118,37 @@ class Settings(BaseSettings):
         None, description="the S3-compatible store's URL (default: AWS_ENDPOINT_URL, else AWS itself)"
     )
 
+    webhook_allowed_networks: str = Field(
+        "",
+        description="networks webhooks may be delivered to although they are not public (comma-separated CIDRs, "
+        "e.g. 10.20.0.0/16); empty: public addresses only (app/core/netguard.py)",
+    )
+    webhook_timeout_s: float = Field(10.0, gt=0, le=120, description="how long a webhook receiver may take [s]")
+    webhook_retry_s: float = Field(
+        86400.0,
+        gt=0,
+        le=7 * 86400,
+        description="how long a notification is retried at one webhook before it is dead-lettered [s]",
+    )
+    webhook_poll_s: float = Field(1.0, gt=0, le=60, description="how often the due deliveries are looked for [s]")
+    notification_retention_days: float = Field(
+        30.0, gt=0, description="delivered notifications older than this are deleted [days]; dead ones are kept"
+    )
+
+    @field_validator("webhook_allowed_networks")
+    @classmethod
+    def _networks(cls, value: str) -> str:
+        from app.core.netguard import parse_networks
+
+        parse_networks(value)  # a bad CIDR stops the service at its start, naming it
+        return value
+
+    @property
+    def webhook_networks(self) -> tuple:
+        from app.core.netguard import parse_networks
+
+        return parse_networks(self.webhook_allowed_networks)
+
     @field_validator("api_keys_file", mode="before")
     @classmethod
     def _keys_file(cls, value: object) -> object:

@@ -178,9 +178,10 @@ def _note_assets(session: Session, _flush_context: Any) -> None:
     """After each flush: the assets whose diagnoses it inserted, changed or deleted (an asset id changed: both)."""
     from sqlalchemy import inspect
 
-    from app.persistence import conditions
+    from app.persistence import conditions, outbox
 
     conditions.note_changes(session)
+    outbox.note_changes(session)
     noted = _noted(session)
     for obj in (*session.new, *session.dirty, *session.deleted):
         if isinstance(obj, DiagnosisRow):
@@ -194,7 +195,7 @@ def _refresh_noted(session: Session) -> None:
     Not at the release of a savepoint (``begin_nested``, which fires this event too): the outermost commit does
     it, so that a savepoint rolled back cannot take with it the refresh of what the transaction wrote before
     it. Nor is anything forgotten at a rollback: an asset noted in vain is only recomputed as it is."""
-    from app.persistence import conditions
+    from app.persistence import conditions, outbox
 
     if session.in_nested_transaction():
         return
@@ -206,6 +207,15 @@ def _refresh_noted(session: Session) -> None:
         refresh_assets(session, assets | changed)
     if changed:
         conditions.refresh_conditions(session, changed)
+    # last: the notifications of what the transaction changed (app.persistence.outbox), committed with it
+    outbox.write_noted(session)
+
+
+def _forget_noted(session: Session) -> None:
+    """At a rollback of the transaction: what it noted for the outbox is not notified."""
+    from app.persistence import outbox
+
+    outbox.forget_noted(session)
 
 
 def keep_assets(maker: sessionmaker) -> sessionmaker:
@@ -214,4 +224,5 @@ def keep_assets(maker: sessionmaker) -> sessionmaker:
     seen: call :func:`refresh_assets` for its assets in its transaction."""
     event.listen(maker, "after_flush", _note_assets)
     event.listen(maker, "before_commit", _refresh_noted)
+    event.listen(maker, "after_rollback", _forget_noted)
     return maker

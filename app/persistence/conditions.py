@@ -26,6 +26,7 @@ from sqlalchemy import delete, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from app.core.times import iso_utc
+from app.persistence import outbox
 from app.persistence.db import (
     AssetEventRow,
     AssetRow,
@@ -209,9 +210,12 @@ def refresh_conditions(session: Session, asset_ids: Iterable[str]) -> None:
     transactions that change one asset's records compute its condition one after the other, the second from
     both)."""
     for asset_id in sorted(set(asset_ids)):
-        if session.scalar(select(AssetRow.asset_id).where(AssetRow.asset_id == asset_id)) is None:
+        found = session.execute(select(AssetRow.condition_state).where(AssetRow.asset_id == asset_id)).one_or_none()
+        if found is None:
             continue
+        before = found[0]
         doc = compute(session, asset_id)
+        outbox.state_changed(session, asset_id, before, doc)
         session.execute(
             update(AssetRow)
             .where(AssetRow.asset_id == asset_id)

@@ -143,6 +143,13 @@ class AssetRow(Base):
     #: the sort key of the condition (app.persistence.conditions.CONDITION_RANK): alarm 4, watch 3, normal 2,
     #: learning 1, not computed 0
     condition_rank: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    #: the longest an asset may go without a record before it is silent [s], set by hand (PATCH
+    #: /v1/assets/{asset_id}); null: learned from its cadence (app.persistence.outbox.expected_interval)
+    expected_interval_s: Mapped[float | None] = mapped_column(Float, nullable=True)
+    #: when the asset was found silent (an ``asset.silent`` notification went out), and the newest measurement
+    #: it had then; cleared by a newer record
+    silent_since: Mapped[dt.datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    silent_latest: Mapped[dt.datetime | None] = mapped_column(UTCDateTime, nullable=True)
     __table_args__ = (
         Index("ix_assets_severity", "state_rank", "degree_rank", "asset_id"),
         Index("ix_assets_degree", "degree_rank", "state_rank", "asset_id"),
@@ -297,6 +304,73 @@ class RetiredBaselineRow(Base):
     diagnosis_ids: Mapped[list] = mapped_column(JSON)
     retired_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
     __table_args__ = (Index("ix_retired_baselines_asset", "asset_id"),)
+
+
+class WebhookRow(Base):
+    """A subscription: the URL that receives the notifications of the chosen types, assets and least state, and
+    the secret their signatures are made with (Standard Webhooks; it must be read back to sign, so it is kept as
+    given, and served once, at creation)."""
+
+    __tablename__ = "webhooks"
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    url: Mapped[str] = mapped_column(Text)
+    #: the notification types it receives (app.persistence.outbox.TYPES)
+    events: Mapped[list] = mapped_column(JSON)
+    #: the assets it receives notifications of: ids, or prefixes ending in ``*``; null: every asset
+    asset_ids: Mapped[list | None] = mapped_column(JSON, nullable=True)
+    #: asset.state_changed only when the state left or entered is at least this one (normal, watch, alarm)
+    min_state: Mapped[str | None] = mapped_column(String(16), nullable=True)
+    secret: Mapped[str] = mapped_column(String(80))
+    enabled: Mapped[bool] = mapped_column(Boolean, default=True)
+    description: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    created_by: Mapped[str] = mapped_column(String(64))
+    updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+
+
+class NotificationRow(Base):
+    """The outbox: one notification of something the people and systems that act must know (an asset's state
+    changed, a bad record, a silent asset, a failed diagnosis or job), written in the transaction of the change
+    that causes it. Its id is the ``webhook-id`` of every delivery of it."""
+
+    __tablename__ = "notifications"
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    type: Mapped[str] = mapped_column(String(32))
+    asset_id: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    data: Mapped[dict] = mapped_column(JSON)
+    __table_args__ = (
+        Index("ix_notifications_created", "created_at", "id"),
+        Index("ix_notifications_asset", "asset_id", "created_at"),
+    )
+
+
+class DeliveryRow(Base):
+    """One notification to one webhook: pending until its receiver answers 2xx (delivered), retried with
+    exponential backoff and jitter until its retry window ends (dead, redeliverable). A node delivers it under
+    a lease (``node_id``, ``lease_until``), and only the attempt that holds the lease records its outcome."""
+
+    __tablename__ = "webhook_deliveries"
+    id: Mapped[str] = mapped_column(String(40), primary_key=True)
+    webhook_id: Mapped[str] = mapped_column(String(40))
+    notification_id: Mapped[str] = mapped_column(String(40))
+    status: Mapped[str] = mapped_column(String(16))  # pending | delivered | dead
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    #: when the retry window began: the notification's creation, or the last redelivery asked for
+    window_start: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    next_attempt_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
+    node_id: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    lease_until: Mapped[dt.datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    last_attempt_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    last_status_code: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    last_error: Mapped[str | None] = mapped_column(String(300), nullable=True)
+    delivered_at: Mapped[dt.datetime | None] = mapped_column(UTCDateTime, nullable=True)
+    created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
+    __table_args__ = (
+        UniqueConstraint("webhook_id", "notification_id", name="uq_webhook_deliveries"),
+        Index("ix_webhook_deliveries_due", "status", "next_attempt_at"),
+        Index("ix_webhook_deliveries_webhook", "webhook_id", "created_at"),
+    )
 
 
 def make_engine(url: str) -> Engine:

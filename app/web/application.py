@@ -23,6 +23,7 @@ from app.core.diskspace import DiskFloorMiddleware
 from app.core.metrics import Metrics
 from app.core.settings import Settings
 from app.jobs import JobRunner, reindex_cache
+from app.jobs.delivery import Deliverer
 from app.persistence.blobs import RecordStore, blob_store, sweep_temporary, template_cache
 from app.persistence.db import DiagnosisRow, JobRow, make_engine, migrate
 from app.persistence.sessions import WriteSessions, make_sessionmaker
@@ -30,7 +31,7 @@ from app.web import console, openapi
 from app.web.answers import PostAnswers
 from app.web.middleware import AccessMiddleware, MethodsMiddleware, observe
 from app.web.origin import OriginMiddleware
-from app.web.routes import access, assets, diagnoses, gearboxes, jobs, operations, simulations, templates
+from app.web.routes import access, assets, diagnoses, gearboxes, jobs, operations, simulations, templates, webhooks
 from app.web.schemas import ProblemDetail
 
 log = logging.getLogger("planetscope.http")
@@ -54,6 +55,7 @@ ROUTERS = (
     templates.router,
     gearboxes.router,
     jobs.router,
+    webhooks.router,
 )
 
 
@@ -82,6 +84,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         log.info("indexed template banks found in the cache", extra={"banks": added})
     app.state.metrics.add_database_gauges(lambda: _counts(sessionmaker))
     app.state.metrics.add_asset_gauges(lambda: _asset_gauges(sessionmaker))
+    app.state.metrics.add_delivery_gauges(lambda: _delivery_counts(sessionmaker))
     if settings.queue == "procrastinate":
         # several API nodes: each key's rate is one bucket in the database, not one per node
         from app.access.auth import SharedTokenBucket
@@ -92,6 +95,11 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     runner = JobRunner(settings, writer, app.state.metrics, app.state.template_cache, role=role)
     app.state.runner = runner
     await runner.start()
+    # notifications to their webhooks (app/jobs/delivery.py): every API node runs one; a lease gives each
+    # delivery to one of them
+    deliverer = Deliverer(settings, writer, runner.node, metrics=app.state.metrics)
+    app.state.deliverer = deliverer
+    await deliverer.start()
     if app.state.auth.open:
         log.warning(
             "no API keys configured (PLANETSCOPE_API_KEYS_FILE unset): the /v1 routes are open and "
@@ -111,6 +119,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         yield
     finally:
         sweeper.cancel()
+        await deliverer.stop()
         await runner.stop()
         engine.dispose()
         log.info("service stopped; running jobs were put back in the queue")
@@ -193,6 +202,16 @@ def _asset_gauges(sessionmaker: Any) -> list[Any]:
     except Exception:  # noqa: BLE001 - a scrape never fails the service
         log.warning("the per-asset gauges could not be read", exc_info=True)
         return []
+
+
+def _delivery_counts(sessionmaker: Any) -> dict[str, int]:
+    from app.persistence.outbox import delivery_counts
+
+    try:
+        with sessionmaker() as session:
+            return delivery_counts(session)
+    except Exception:  # noqa: BLE001 - a scrape never fails the service
+        return {}
 
 
 def _counts(sessionmaker: Any) -> tuple[dict[str, int], dict[str, int]]:

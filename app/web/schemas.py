@@ -897,3 +897,127 @@ class Job(BaseModel):
     finished_at: dt.datetime | None = None
     attempts: int = 0
     waiting_for: str | None = Field(None, description="the template job this job waits on")
+
+
+# ------------------------------------------------------------------ notifications and webhooks
+NotificationType = Literal[
+    "asset.state_changed", "record.quality_bad", "asset.silent", "diagnosis.failed", "job.failed"
+]
+SubscriptionState = Literal["normal", "watch", "alarm"]
+#: an asset id, or a prefix of ids ending in `*`
+ASSET_SELECTOR_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._-]{0,63}\*?$"
+WEBHOOK_ID_PATTERN = r"^wh_[0-9a-f]{24}$"
+DELIVERY_ID_PATTERN = r"^dl_[0-9a-f]{24}$"
+
+
+class WebhookRequest(Strict):
+    """`POST /v1/webhooks`: where to deliver which notifications."""
+
+    url: str = Field(
+        ...,
+        min_length=8,
+        max_length=2048,
+        description="the receiver, http:// or https:// (https for anything past the plant network); it must "
+        "resolve to public addresses unless the operator allows its network (PLANETSCOPE_WEBHOOK_ALLOWED_NETWORKS)",
+        examples=["https://scada.example.com/hooks/planetscope"],
+    )
+    events: list[NotificationType] = Field(
+        ..., min_length=1, max_length=5, description="the notification types it receives"
+    )
+    asset_ids: list[Annotated[str, Field(pattern=ASSET_SELECTOR_PATTERN)]] | None = Field(
+        None,
+        max_length=1000,
+        description="only these assets' notifications: ids, or prefixes ending in `*` (`WTG-0*`); absent: every "
+        "asset's, and those of no asset (a template job's failure)",
+        examples=[["WTG-07", "FARM2-*"]],
+    )
+    min_state: SubscriptionState | None = Field(
+        None,
+        description="asset.state_changed only when the state left or entered is at least this one (`watch`: "
+        "entering and leaving watch or alarm; the clearing of an alarm is delivered too)",
+    )
+    description: str | None = Field(None, max_length=200, description="for the people who read the list")
+
+
+class WebhookChange(Strict):
+    """`PATCH /v1/webhooks/{webhook_id}`: the fields to change; `rotate_secret` makes a new secret (answered once)."""
+
+    url: str | None = Field(None, min_length=8, max_length=2048)
+    events: list[NotificationType] | None = Field(None, min_length=1, max_length=5)
+    asset_ids: list[Annotated[str, Field(pattern=ASSET_SELECTOR_PATTERN)]] | None = Field(None, max_length=1000)
+    min_state: SubscriptionState | None = None
+    enabled: bool | None = None
+    description: str | None = Field(None, max_length=200)
+    rotate_secret: bool = False
+
+
+class Webhook(BaseModel):
+    id: str = Field(..., examples=["wh_5f0c2a9e4b7d4c1a8e3f6b2d"])
+    url: str
+    events: list[NotificationType]
+    asset_ids: list[str] | None = None
+    min_state: SubscriptionState | None = None
+    enabled: bool
+    description: str | None = None
+    created_at: dt.datetime
+    created_by: str
+    updated_at: dt.datetime
+    secret: str | None = Field(
+        None,
+        description="the signing secret (`whsec_` and base64): given only when the webhook is made or its secret "
+        "rotated; verify each delivery with it (Standard Webhooks)",
+    )
+    deliveries: dict[str, int] | None = Field(None, description="its deliveries by status: pending, delivered, dead")
+
+
+class WebhookList(BaseModel):
+    items: list[Webhook]
+
+
+class Notification(BaseModel):
+    """What was notified; its `id` is the `webhook-id` of every delivery of it."""
+
+    id: str = Field(..., examples=["msg_0d1e2f3a4b5c6d7e8f9a0b1c"])
+    type: NotificationType
+    asset_id: str | None = None
+    timestamp: dt.datetime = Field(..., description="when it was written (the change's commit)")
+    data: dict[str, Any]
+
+
+class NotificationList(BaseModel):
+    items: list[Notification]
+
+
+class Delivery(BaseModel):
+    id: str = Field(..., examples=["dl_0d1e2f3a4b5c6d7e8f9a0b1c"])
+    webhook_id: str
+    status: Literal["pending", "delivered", "dead"]
+    attempts: int
+    next_attempt_at: dt.datetime | None = Field(None, description="when it is tried next (pending only)")
+    last_attempt_at: dt.datetime | None = None
+    last_status_code: int | None = None
+    last_error: str | None = None
+    delivered_at: dt.datetime | None = None
+    notification: Notification
+
+
+class DeliveryList(BaseModel):
+    items: list[Delivery]
+
+
+class ExpectedInterval(Strict):
+    """`PATCH /v1/assets/{asset_id}`: how long the asset may go without a record before it is silent."""
+
+    expected_interval_s: float | None = Field(
+        ...,
+        ge=60,
+        le=90 * 86400,
+        description="[s]; null: learned from its cadence (3 × its median interval between records, at least an hour)",
+    )
+
+
+class AssetSettings(BaseModel):
+    asset_id: str
+    expected_interval_s: float | None
+    learned_interval_s: float | None = Field(None, description="the interval learned from its cadence [s]")
+    silent_since: dt.datetime | None = None

@@ -87,3 +87,26 @@ tests:
               severity: warning
             exp_annotations:
               summary: "diagnoses take 9m 33s (95th percentile) from acceptance to outcome"
+  - interval: 1m
+    input_series:
+      # two nodes scrape the same table: no dead letter for 30 min, then one, then two
+      - series: 'planetscope_webhook_deliveries_stored{status="dead",instance="a"}'
+        values: "0x30 1x10 2x30"
+      - series: 'planetscope_webhook_deliveries_stored{status="dead",instance="b"}'
+        values: "0x30 1x10 2x30"
+      - series: 'planetscope_webhook_deliveries_stored{status="pending",instance="a"}'
+        values: "5x70"
+    alert_rule_test:
+      - eval_time: 33m
+        alertname: PlanetscopeWebhookDeadLetters
+        exp_alerts: []  # pending: not yet for 5 m
+      - eval_time: 50m
+        alertname: PlanetscopeWebhookDeadLetters
+        exp_alerts:
+          - exp_labels:
+              severity: warning
+            exp_annotations:
+              summary: "2 webhook deliveries are dead-lettered"
+      - eval_time: 70m
+        alertname: PlanetscopeWebhookBacklog
+        exp_alerts: []

@@ -49,3 +49,20 @@ groups:
           severity: warning
         annotations:
           summary: "{{ $value }} jobs queued for 30 min: the workers do not keep up"
+      - alert: PlanetscopeWebhookDeadLetters
+        # a notification that no attempt delivered within its retry window (a day): a receiver is gone or
+        # refuses; list them with GET /v1/webhooks/{id}/deliveries?status=dead and redeliver
+        expr: max(planetscope_webhook_deliveries_stored{status="dead"}) > 0
+        for: 5m
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $value }} webhook deliveries are dead-lettered"
+      - alert: PlanetscopeWebhookBacklog
+        # notifications waiting for a receiver for more than an hour, in number: the receivers are down
+        expr: max(planetscope_webhook_deliveries_stored{status="pending"}) > 100
+        for: 1h
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $value }} webhook deliveries are waiting for their receivers"

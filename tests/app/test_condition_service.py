@@ -110,6 +110,23 @@ def test_a_maintenance_event_restarts_the_condition(turbine_service, turbine_rec
     assert fresh["state"] == "normal" and fresh["records"] == 1 and fresh["history"] == []
 
 
+def test_each_change_of_state_is_notified_once_in_its_transaction(turbine_service):
+    """The outbox (docs/api.md § Notifications) holds one asset.state_changed per change of the fused state,
+    written with the diagnosis or event that made it: for WTG-07, learning → normal → watch or alarm (its loose
+    records), then back to learning at its maintenance, then normal; each one leaves the state the one before
+    it entered."""
+    answer = turbine_service.get("/v1/notifications", params={"type": "asset.state_changed", "asset_id": "WTG-07"})
+    assert answer.status_code == 200, answer.text
+    changes = [n["data"] for n in reversed(answer.json()["items"])]
+    steps = [(c["from"], c["to"]) for c in changes]
+    assert steps[0] == ("learning", "normal") and steps[-2:] == [(steps[-2][0], "learning"), ("learning", "normal")]
+    assert steps[1][0] == "normal" and steps[1][1] in ("watch", "alarm")
+    assert all(a[1] == b[0] for a, b in zip(steps, steps[1:], strict=False)), steps
+    assert all(c["asset_id"] == "WTG-07" for c in changes)
+    entered = [c for c in changes if c["to"] in ("watch", "alarm")]
+    assert entered[0]["looseness_probability"] > 0.5 and entered[0]["since"] is not None
+
+
 def test_planetscope_asset_show(turbine_service, monkeypatch, capsys):
     """The command prints the fleet row with the whole condition, as the route serves it; an asset without a
     diagnosis is exit 2, named."""

@@ -34,6 +34,9 @@ TABLES = {
     "rate_buckets",
     "asset_events",
     "condition_evidence",
+    "webhooks",
+    "notifications",
+    "webhook_deliveries",
 }
 
 
