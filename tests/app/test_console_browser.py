@@ -136,6 +136,7 @@ def console(tmp_path_factory, warm_data_dir, record_bytes):
     keys = {
         "seed": store.create("seed", ["ingest", "read"], ["*"]),
         "engineer": store.create("engineer", ["ingest", "read", "simulate"], ["WTG-01", "WTG-02"]),
+        "operator": store.create("operator", ["admin"], ["*"]),
     }
     env = {k: v for k, v in os.environ.items() if not k.startswith("PLANETSCOPE_")}
     env.update(
@@ -603,6 +604,40 @@ def test_asset_events_are_recorded_and_listed(page, console, artifacts):
     expect(rows.first).to_contain_text("work order 4471")
     expect(page.locator("#event-at-error")).to_have_text("")
     check_page(page, artifacts, "asset-events")
+
+
+def test_an_operator_subscribes_a_webhook_and_sees_its_secret_once(page, console, artifacts):
+    """Only an admin key has the Webhooks page. A loopback receiver is refused next to its URL (this service
+    allows no inside network); a public one is subscribed, its secret shown once, and listed without it."""
+    sign_in(page, console, "engineer")
+    expect(page.locator("#nav")).not_to_contain_text("Webhooks")
+    page.get_by_role("button", name="Sign out").click()
+    sign_in(page, console, "operator")
+    page.locator("#nav").get_by_role("link", name="Webhooks").click()
+    page.get_by_role("heading", name="Webhooks", exact=True).wait_for()
+    expect(page.locator("#webhooks-empty")).to_be_visible()
+    form = page.locator("#webhook-form")
+    form.get_by_label("URL").fill("http://127.0.0.1:9/hook")
+    form.get_by_role("button", name="Subscribe").click()
+    expect(page.locator("#webhook-url-error")).to_contain_text("loopback")
+    form.get_by_label("URL").fill("https://93.184.216.34/hooks/planetscope")
+    form.get_by_label("An asset went silent").check()
+    form.get_by_label("Assets").fill("WTG-0*")
+    form.get_by_label("Least state").select_option("watch")
+    form.get_by_role("button", name="Subscribe").click()
+    expect(page.locator("#webhook-secret")).to_contain_text("whsec_")
+    rows = page.locator("#webhooks-table tbody tr")
+    expect(rows).to_have_count(1)
+    expect(rows.first).to_contain_text("asset.state_changed, asset.silent")
+    expect(rows.first).to_contain_text("WTG-0*")
+    expect(page.locator("#webhook-url-error")).to_have_text("")
+    check_page(page, artifacts, "webhooks")
+    page.reload()
+    page.locator("#webhooks-table").wait_for()
+    assert page.locator("#webhook-secret").count() == 0  # shown once
+    page.on("dialog", lambda dialog: dialog.accept())
+    rows.first.get_by_role("button", name="Remove").click()
+    expect(page.locator("#webhooks-empty")).to_be_visible()
 
 
 def test_reference_spectra_side_by_side(page, console, artifacts):

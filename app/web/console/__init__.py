@@ -74,6 +74,7 @@ def _page(status: int = 200) -> HTMLResponse:
 @router.get("/")
 @router.get("/upload")
 @router.get("/reference")
+@router.get("/webhooks")
 @router.get("/assets/{asset_id}")
 @router.get("/diagnoses/{diagnosis_id}")
 def page() -> HTMLResponse:
@@ -81,7 +82,7 @@ def page() -> HTMLResponse:
 
 
 #: The console's pages below ``/console/`` (the routes of :func:`page`), to redirect a bookmark with a slash.
-_PAGES = re.compile(r"(upload|reference|assets/[^/]+|diagnoses/[^/]+)")
+_PAGES = re.compile(r"(upload|reference|webhooks|assets/[^/]+|diagnoses/[^/]+)")
 
 
 @router.get("/{rest:path}")

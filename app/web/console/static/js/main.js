@@ -8,6 +8,7 @@ import { renderAsset } from "./pages/asset.js";
 import { renderDiagnosis } from "./pages/diagnosis.js";
 import { renderUpload } from "./pages/upload.js";
 import { renderReference } from "./pages/reference.js";
+import { renderWebhooks } from "./pages/webhooks.js";
 
 const ROUTES = [
   { pattern: /^\/console\/?$/, render: renderFleet, nav: "fleet" },
@@ -15,6 +16,7 @@ const ROUTES = [
   { pattern: /^\/console\/diagnoses\/([^/]+)\/?$/, render: renderDiagnosis, nav: "fleet" },
   { pattern: /^\/console\/upload\/?$/, render: renderUpload, nav: "upload" },
   { pattern: /^\/console\/reference\/?$/, render: renderReference, nav: "reference" },
+  { pattern: /^\/console\/webhooks\/?$/, render: renderWebhooks, nav: "webhooks" },
 ];
 
 const main = () => document.getElementById("main");
@@ -48,6 +50,7 @@ function renderChrome(active) {
   const links = [["fleet", "/console/", "Fleet"]];
   if (hasScope("ingest")) links.push(["upload", "/console/upload", "Upload"]);
   if (hasScope("read")) links.push(["reference", "/console/reference", "Reference spectra"]);
+  if (hasScope("admin")) links.push(["webhooks", "/console/webhooks", "Webhooks"]);
   replace(nav, h("ul", null, ...links.map(([id, href, text]) =>
     h("li", null, h("a", { href, "aria-current": id === active ? "page" : null }, text)))));
   const who = document.getElementById("who");
