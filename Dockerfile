@@ -9,7 +9,8 @@ WORKDIR /opt/planetscope
 COPY pyproject.toml README.md LICENSE ./
 COPY model ./model
 COPY app ./app
-# EXTRAS=distributed adds procrastinate and boto3 for several nodes (docker-compose.yml)
+# EXTRAS=distributed adds procrastinate and boto3 for several nodes (docker-compose.yml); EXTRAS=opcua the OPC UA
+# server (EXPOSE 4840 with PLANETSCOPE_OPCUA_URL=opc.tcp://0.0.0.0:4840/planetscope)
 ARG EXTRAS=""
 RUN pip install ".${EXTRAS:+[$EXTRAS]}" && useradd --system --home /data planetscope \
     && mkdir -p /data "$NUMBA_CACHE_DIR" && chown planetscope /data "$NUMBA_CACHE_DIR"

@@ -135,6 +135,18 @@ class Settings(BaseSettings):
         30.0, gt=0, description="delivered notifications older than this are deleted [days]; dead ones are kept"
     )
 
+    opcua_url: str | None = Field(
+        None,
+        description="serve the fleet as an OPC UA address space on this endpoint too, e.g. "
+        "opc.tcp://0.0.0.0:4840/planetscope (the opcua extra; app/web/opcua.py)",
+    )
+    opcua_allow_anonymous: bool = Field(False, description="OPC UA sessions without a key: read every asset")
+    opcua_poll_s: float = Field(5.0, gt=0, le=600, description="how often the OPC UA values follow the fleet [s]")
+    opcua_certificate: Path | None = Field(
+        None, description="the OPC UA server's certificate (DER); default: a self-signed one in the data dir"
+    )
+    opcua_private_key: Path | None = Field(None, description="its private key (PEM)")
+
     @field_validator("webhook_allowed_networks")
     @classmethod
     def _networks(cls, value: str) -> str:

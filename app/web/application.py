@@ -100,6 +100,13 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     deliverer = Deliverer(settings, writer, runner.node, metrics=app.state.metrics)
     app.state.deliverer = deliverer
     await deliverer.start()
+    fleet_ua = None
+    if settings.opcua_url:
+        # the fleet as an OPC UA address space for SCADA (app/web/opcua.py; the opcua extra)
+        from app.web.opcua import FleetServer
+
+        fleet_ua = FleetServer(settings, sessionmaker, app.state.auth)
+        await fleet_ua.start()
     if app.state.auth.open:
         log.warning(
             "no API keys configured (PLANETSCOPE_API_KEYS_FILE unset): the /v1 routes are open and "
@@ -119,6 +126,8 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         yield
     finally:
         sweeper.cancel()
+        if fleet_ua is not None:
+            await fleet_ua.stop()
         await deliverer.stop()
         await runner.stop()
         engine.dispose()
