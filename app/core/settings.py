@@ -135,6 +135,14 @@ class Settings(BaseSettings):
         30.0, gt=0, description="delivered notifications older than this are deleted [days]; dead ones are kept"
     )
 
+    metrics_port: int | None = Field(
+        None,
+        ge=1,
+        le=65535,
+        description="a `planetscope worker` node serves its /metrics (the jobs it ran: their durations and "
+        "outcomes) on this port; unset: none (the service serves /metrics on its own port)",
+    )
+    metrics_host: str = Field("127.0.0.1", description="the address a worker node's /metrics binds (0.0.0.0: all)")
     opcua_url: str | None = Field(
         None,
         description="serve the fleet as an OPC UA address space on this endpoint too, e.g. "

@@ -12,6 +12,9 @@ It takes deliveries once its pool is warm, and logs "worker started" when both c
 the queue. SIGTERM or SIGINT: the running jobs are stopped and queued again (their next attempt runs
 elsewhere), the pool stops, the process exits 0. A pool that does not warm up or a consumer that stops (its
 database gone, say) stops the node the same way, with exit status 1 for its supervisor.
+
+With ``PLANETSCOPE_METRICS_PORT`` the node serves ``/metrics`` (prometheus-client's own server) with the
+durations and outcomes of the jobs it ran.
 """
 
 from __future__ import annotations
@@ -49,7 +52,16 @@ async def run_worker(settings: Settings) -> int:
 
     await asyncio.to_thread(db.migrate, settings.sqlalchemy_url)
     engine = db.make_engine(settings.sqlalchemy_url)
-    runner = JobRunner(settings, WriteSessions(engine), Metrics(), role="worker")
+    metrics = Metrics()
+    exporter = None
+    if settings.metrics_port is not None:
+        # what this node's jobs did (planetscope_diagnosis_duration_seconds, planetscope_diagnosis_runs_total, ...)
+        # for Prometheus to scrape: the service's own /metrics sees only the jobs the service ran itself
+        from prometheus_client import start_http_server
+
+        exporter, _ = start_http_server(settings.metrics_port, addr=settings.metrics_host, registry=metrics.registry)
+        log.info("serving /metrics", extra={"host": settings.metrics_host, "port": settings.metrics_port})
+    runner = JobRunner(settings, WriteSessions(engine), metrics, role="worker")
     await runner.start()
     queue_module._RUNNER = runner
     stop = asyncio.Event()
@@ -120,6 +132,8 @@ async def run_worker(settings: Settings) -> int:
             task.cancel()
         await asyncio.gather(stopper, *consumers, return_exceptions=True)
         queue_module._RUNNER = None
+        if exporter is not None:
+            exporter.shutdown()
         engine.dispose()
         log.info("worker stopped; its running jobs were put back in the queue", extra={"node": runner.node})
     return code

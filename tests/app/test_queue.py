@@ -13,10 +13,13 @@ import asyncio
 import gc
 import inspect
 import logging
+import shutil
+import subprocess
 import time
 from collections.abc import Awaitable, Callable
 from typing import Any
 
+import httpx
 import pytest
 
 from app.jobs import queue as queue_module
@@ -200,14 +203,17 @@ def test_a_worker_node_starts_warm_and_registered_and_exits_1_when_a_consumer_st
 
     from tests.support.crash import server_env
     from tests.support.process import Worker
+    from tests.support.service import free_port
 
     env = server_env(tmp_path / "data", workers=1)
+    metrics_port = free_port()
     env.update(
         {
             "PLANETSCOPE_DATABASE_URL": fresh_postgres_url,
             "PLANETSCOPE_QUEUE": "procrastinate",
             "PLANETSCOPE_NODE_ID": "w-test",
             "PLANETSCOPE_LEASE_S": str(LEASE_S),
+            "PLANETSCOPE_METRICS_PORT": str(metrics_port),
         }
     )
     worker = Worker("w-test", env, tmp_path / "w-test.log")
@@ -223,6 +229,13 @@ def test_a_worker_node_starts_warm_and_registered_and_exits_1_when_a_consumer_st
         with psycopg.connect(queue_module.conninfo(fresh_postgres_url), autocommit=True) as conn:
             registered = [r[0] for r in conn.execute("SELECT id FROM procrastinate_workers ORDER BY id")]
             assert len(started["queue_worker_ids"]) == 2 and started["queue_worker_ids"] == registered
+            # the node serves its own /metrics (PLANETSCOPE_METRICS_PORT), in the text format promtool accepts
+            scrape = httpx.get(f"http://127.0.0.1:{metrics_port}/metrics", timeout=10)
+            assert scrape.status_code == 200 and "planetscope_diagnosis_duration_seconds" in scrape.text
+            checked = subprocess.run(
+                [shutil.which("promtool") or "promtool", "check", "metrics"], input=scrape.content, capture_output=True
+            )
+            assert checked.returncode == 0, checked.stdout + checked.stderr
             conn.execute("ALTER TABLE procrastinate_jobs RENAME TO procrastinate_jobs_gone")
         assert worker.proc.wait(60) == 1, worker.log()
         assert "a queue consumer stopped" in worker.log()
