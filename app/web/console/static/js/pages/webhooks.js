@@ -85,7 +85,7 @@ function subscribeForm(redraw, secretHolder) {
     h("input", { type: "checkbox", name: "events", value, checked: value === "asset.state_changed" }), ` ${label}`));
   const f = {
     url: field("webhook-url", "URL", h("input", { type: "url", name: "url", required: true, autocomplete: "off",
-      maxLength: 2048, placeholder: "https://scada.example.com/hooks/planetscope" }),
+      maxLength: 2048, placeholder: "the receiver's https URL" }),
     "public addresses only, unless the operator allows the network"),
     events: field("webhook-events", "Notifications", h("fieldset", { class: "checks" }, ...checks)),
     asset_ids: field("webhook-assets", "Assets", h("input", { type: "text", name: "assets", autocomplete: "off",
