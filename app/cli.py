@@ -1084,7 +1084,7 @@ _percent = _number(float, lo=0.0, hi=100.0)  # a degree threshold
 
 
 def _add_record_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("record", help="the record file (csv, npy, wav, f32le, json, uff, tdms, hdf5, mat)")
+    parser.add_argument("record", help="the record file (csv, npy, wav, f32le, json, uff, tdms, hdf5, mat, mdf)")
     parser.add_argument("--format", default=None, help="the file's format when its name does not tell")
     parser.add_argument("--channel", default=None, help="csv column, array column, or TDMS group/channel")
     parser.add_argument("--fs-hz", type=_positive(), default=None, help="sampling rate [Hz] unless the file carries it")
@@ -1297,7 +1297,7 @@ def build_parser() -> argparse.ArgumentParser:
     cor.add_argument("--gearbox", default=None, help="preset name or FILE.json (replaces the gearbox whole)")
     cor.add_argument("--sensor-angle-deg", dest="sensor_angle_deg", type=float, default=None, help="sensor angle [deg]")
     cor.add_argument(
-        "--format", default=None, help="the record's format (csv, npy, wav, f32le, json, uff, tdms, hdf5, mat)"
+        "--format", default=None, help="the record's format (csv, npy, wav, f32le, json, uff, tdms, hdf5, mat, mdf)"
     )
     cor.add_argument("--channel", default=None, help="csv column, or TDMS group/channel")
     cor.add_argument(

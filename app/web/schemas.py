@@ -113,7 +113,7 @@ class DiagnosisMetadata(Strict):
         examples=[{"preset": "paper-2mw"}],
     )
     sensor_angle_deg: float = Field(90.0, ge=-360, le=360, description="angle of the ring-gear sensor [deg]")
-    format: Literal["csv", "npy", "wav", "f32le", "json", "uff", "tdms", "hdf5", "mat"] | None = Field(
+    format: Literal["csv", "npy", "wav", "f32le", "json", "uff", "tdms", "hdf5", "mat", "mdf"] | None = Field(
         None, description="the record's format, when the form field and the file name do not tell"
     )
     channel: str | None = Field(None, max_length=255, description="csv column, or TDMS `group/channel`")

@@ -30,6 +30,9 @@ read (:data:`SUPPORTED_FORMATS`):
 ``mat``
     MATLAB v5 (scipy.io) or v7.3 (HDF5); a channel is a variable, the rate a scalar ``fs_hz`` or ``dt``
     beside it, the units a string ``<channel>_units``.
+``mdf``
+    ASAM MDF 4 (or 3), through asammdf (the ``daq`` extra); a channel is a channel's name, the rate its group's
+    master channel, the units its own (:mod:`model.io.mdf`).
 
 Every invalid input raises :class:`RecordError`, a :class:`ValueError` that
 names the offending field and says how to fix it. Nothing from a file is ever
@@ -51,6 +54,7 @@ import numpy as np
 from .binary import read_f32le, read_npy, read_wav
 from .checks import FS_RTOL, MAX_FS_HZ, TIME_STEP_RTOL, Parsed, RecordError, check_finite, check_fs_value
 from .hdf import read_hdf5, read_mat
+from .mdf import read_mdf
 from .sniff import EXTENSIONS, SUPPORTED_FORMATS, detect_format
 from .tdms import read_tdms
 from .text import read_csv, read_json
@@ -135,6 +139,7 @@ _READERS: dict[str, Callable[[bytes, str | None], Parsed]] = {
     "tdms": read_tdms,
     "hdf5": read_hdf5,
     "mat": read_mat,
+    "mdf": read_mdf,
 }
 
 
@@ -197,7 +202,7 @@ def read_record(
     32-bit by 2**31, uint8 by 128 about 128): full scale is taken as 1 unit
     of ``units``; apply the sensor's sensitivity before uploading, or upload
     float. Float wav samples are taken as they are. Units recorded inside an
-    hdf5 or mat file are read and stand (``units`` may only confirm them: a
+    hdf5, mat or mdf file are read and stand (``units`` may only confirm them: a
     ``"g"`` given for a file in m/s² is refused); those of tdms
     (``unit_string``) and uff (axis labels) are not read: ``units`` decides.
 

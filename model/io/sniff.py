@@ -7,7 +7,7 @@ import re
 
 from ..errors import RecordError
 
-SUPPORTED_FORMATS = ("csv", "npy", "wav", "f32le", "json", "uff", "tdms", "hdf5", "mat")
+SUPPORTED_FORMATS = ("csv", "npy", "wav", "f32le", "json", "uff", "tdms", "hdf5", "mat", "mdf")
 """Record formats :func:`model.io.records.read_record` reads."""
 
 #: File-name extensions that name a format (lower case, with the dot).
@@ -29,6 +29,8 @@ EXTENSIONS = {
     ".hdf5": "hdf5",
     ".hdf": "hdf5",
     ".mat": "mat",
+    ".mf4": "mdf",
+    ".mdf": "mdf",
 }
 
 
@@ -66,6 +68,8 @@ def sniff(data: bytes) -> str | None:
         return "hdf5"
     if head.startswith((b"MATLAB 5.0 MAT-file", b"MATLAB 7.3 MAT-file")):
         return "mat"
+    if head.startswith(b"MDF     "):
+        return "mdf"
     if UFF_LEAD.match(head):
         return "uff"
     text = looks_like_text(head)

@@ -142,6 +142,17 @@ def _hdf5(**attrs) -> bytes:
     return buf.getvalue()
 
 
+def _mdf(unit: str = "m/s^2", fs_hz: float = FS_HZ) -> bytes:
+    """An MDF 4 record as asammdf writes it: channel ``ring`` of the good samples, its master at ``fs_hz``."""
+    from asammdf import MDF, Signal
+
+    mdf = MDF(version="4.10")
+    mdf.append([Signal(GOOD, np.arange(GOOD.size) / fs_hz, name="ring", unit=unit)])
+    buf = io.BytesIO()
+    mdf.save(buf)
+    return buf.getvalue()
+
+
 def _mat(**variables) -> bytes:
     """A MATLAB v5 record as scipy.io writes it."""
     from scipy.io import savemat
@@ -200,6 +211,11 @@ UPLOADS = [
     ("hdf5-no-such-channel", upload(_hdf5(fs_hz=FS_HZ), "r.h5", fs_hz=None, channel="cms/tower"), 422, "channel"),
     ("hdf5-velocity", upload(_hdf5(fs_hz=FS_HZ, units="mm/s"), "r.h5", fs_hz=None), 422, "units"),
     ("hdf5-rate-disagrees", upload(_hdf5(fs_hz=2560.0), "r.h5"), 422, "fs_hz"),
+    ("mdf-truncated", upload(_mdf()[:600], "r.mf4", fs_hz=None), 422, "record"),
+    ("mdf-garbage", upload(b"MDF     4.10    " + b"\xff" * 200, "r.mf4", fs_hz=None), 422, "record"),
+    ("mdf-no-such-channel", upload(_mdf(), "r.mf4", fs_hz=None, channel="tower"), 422, "channel"),
+    ("mdf-velocity", upload(_mdf(unit="mm/s"), "r.mf4", fs_hz=None), 422, "units"),
+    ("mdf-rate-disagrees", upload(_mdf(fs_hz=2560.0), "r.mf4"), 422, "fs_hz"),
     ("mat-garbage", upload(b"MATLAB 5.0 MAT-file" + b"\xff" * 200, "r.mat"), 422, "record"),
     ("mat-no-rate", upload(_mat(), "r.mat", fs_hz=None), 422, "fs_hz"),
     ("mat-g-told-m-s2-file", upload(_mat(fs=FS_HZ, ring_units="m/s^2"), "r.mat", fs_hz=None, units="g"), 422, "units"),
@@ -471,6 +487,23 @@ def test_a_post_to_a_read_route_is_405_whatever_its_body(service):
     for path in ("/v1/assets", "/v1/gearboxes/presets", "/v1/jobs/job_x"):
         answer = service.post(path, content=b"x", headers={"content-type": "text/plain"})
         assert_problem(answer, 405, None)
+
+
+def test_an_mdf_record_with_its_rate_and_units_is_diagnosed(service, record_bytes):
+    """The good side of the catalogue's MDF rows: a simulated 60 % loose record written by asammdf, whose
+    master channel gives the rate and whose unit stands (no fs_hz in the metadata)."""
+    from asammdf import MDF, Signal
+
+    samples = record_bytes["samples_loose"]
+    mdf = MDF(version="4.10")
+    mdf.append([Signal(samples, np.arange(samples.size) / FS_HZ, name="ring_accel", unit="m/s^2")])
+    buf = io.BytesIO()
+    mdf.save(buf)
+    answer = service.post("/v1/diagnoses", **upload(buf.getvalue(), "run-0412.mf4", fs_hz=None))
+    assert answer.status_code in (201, 202), answer.text
+    doc = service.get(f"/v1/diagnoses/{answer.json().get('diagnosis_id') or answer.json()['id']}").json()
+    assert doc["record"]["format"] == "mdf" and doc["record"]["channel"] == "ring_accel"
+    assert doc["record"]["fs_hz"] == FS_HZ
 
 
 def test_an_hdf5_record_with_its_rate_and_units_is_diagnosed(service, record_bytes):

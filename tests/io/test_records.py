@@ -265,6 +265,16 @@ def _mat_bytes(signal) -> bytes:
     return buf.getvalue()
 
 
+def _mdf_bytes(signal) -> bytes:
+    from asammdf import MDF, Signal
+
+    mdf = MDF(version="4.10")
+    mdf.append([Signal(signal, np.arange(signal.size) / FS, name="acc", unit="m/s^2")])
+    buf = io.BytesIO()
+    mdf.save(buf)
+    return buf.getvalue()
+
+
 def test_detect_format_by_content(tmp_path, signal):
     samples = {
         "npy": npy_bytes(signal),
@@ -275,6 +285,7 @@ def test_detect_format_by_content(tmp_path, signal):
         "csv": b"time_s;acc\n0;1.5\n",
         "hdf5": _hdf5_bytes(signal),
         "mat": _mat_bytes(signal),
+        "mdf": _mdf_bytes(signal),
     }
     for fmt, data in samples.items():
         assert detect_format(data) == fmt

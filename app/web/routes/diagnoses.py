@@ -75,7 +75,7 @@ async def upload_metadata(
         ),
     ],
     format: Annotated[
-        str | None, Form(description="the record's format (csv, npy, wav, f32le, json, uff, tdms, hdf5, mat)")
+        str | None, Form(description="the record's format (csv, npy, wav, f32le, json, uff, tdms, hdf5, mat, mdf)")
     ] = None,
     channel: Annotated[str | None, Form(description="csv column or TDMS group/channel")] = None,
 ) -> DiagnosisMetadata:
@@ -133,7 +133,7 @@ async def post_diagnosis(
     principal: IngestKey,
     meta: Annotated[DiagnosisMetadata, Depends(upload_metadata)],
     record: Annotated[
-        UploadFile, File(description="the record file: csv, npy, wav, f32le, json, uff, tdms, hdf5 or mat")
+        UploadFile, File(description="the record file: csv, npy, wav, f32le, json, uff, tdms, hdf5, mat or mdf")
     ],
     idempotency_key: Annotated[str | None, Depends(idempotency_key_header)],
 ) -> Any:

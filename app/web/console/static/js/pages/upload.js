@@ -4,7 +4,7 @@
 import { h, replace, message, setTitle } from "../dom.js";
 import { api, followJob, session, ApiError } from "../api.js";
 
-const FORMATS = ["csv", "npy", "wav", "f32le", "json", "uff", "tdms", "hdf5", "mat"];
+const FORMATS = ["csv", "npy", "wav", "f32le", "json", "uff", "tdms", "hdf5", "mat", "mdf"];
 
 /** A labelled form control with its help and its error line (the error names what to fix). */
 export function field(id, label, control, help) {
@@ -49,7 +49,7 @@ export async function renderUpload(root) {
 
   const f = {
     record: field("record", "Record file", h("input", { type: "file", name: "record", required: true }),
-      "csv, npy, wav, f32le, json, uff, tdms, hdf5 or mat"),
+      "csv, npy, wav, f32le, json, uff, tdms, hdf5, mat or mdf"),
     asset_id: field("asset_id", "Asset", h("input", { type: "text", name: "asset_id", required: true, autocomplete: "off",
       list: "asset-options", pattern: "[A-Za-z0-9][A-Za-z0-9._\\-]{0,63}" }), "the turbine, e.g. WTG-01"),
     measured_at: field("measured_at", "Measured at (UTC)", h("input", { type: "datetime-local", name: "measured_at",
