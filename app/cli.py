@@ -13,10 +13,11 @@ create|list|revoke`` (the service's API keys, in ``PLANETSCOPE_API_KEYS_FILE``).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -780,6 +781,17 @@ def _database() -> tuple[Any, Any]:
     return make_sessionmaker(engine), engine
 
 
+@contextlib.contextmanager
+def _session() -> Iterator[Any]:
+    """One session on the service's database (:func:`_database`), its engine disposed after."""
+    sessions, engine = _database()
+    try:
+        with sessions() as session:
+            yield session
+    finally:
+        engine.dispose()
+
+
 def _cmd_baseline_set(args: argparse.Namespace) -> int:
     from app.core.times import parse_time
     from app.jobs.baselines import BaselineProblem, baseline_document, make_baseline
@@ -901,15 +913,9 @@ def _cmd_webhooks_add(args: argparse.Namespace) -> int:
     except netguard.UnsafeURL as exc:
         print(f"error: URL: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    sessions, engine = _database()
-    try:
-        with sessions() as session:
-            row = outbox.create_webhook(
-                session, args.url, events, assets, args.min_state, args.description, "command line"
-            )
-            print(json.dumps(webhook_document(row, secret=True).model_dump(mode="json"), indent=2))
-    finally:
-        engine.dispose()
+    with _session() as session:
+        row = outbox.create_webhook(session, args.url, events, assets, args.min_state, args.description, "command line")
+        print(json.dumps(webhook_document(row, secret=True).model_dump(mode="json"), indent=2))
     return 0
 
 
@@ -917,30 +923,22 @@ def _cmd_webhooks_list(args: argparse.Namespace) -> int:
     from app.persistence import outbox
     from app.web.routes.webhooks import _counts, webhook_document
 
-    sessions, engine = _database()
-    try:
-        with sessions() as session:
-            docs = [
-                webhook_document(r, deliveries=_counts(session, r.id)).model_dump(mode="json")
-                for r in outbox.list_webhooks(session)
-            ]
-            print(json.dumps(docs, indent=2))
-    finally:
-        engine.dispose()
+    with _session() as session:
+        docs = [
+            webhook_document(r, deliveries=_counts(session, r.id)).model_dump(mode="json")
+            for r in outbox.list_webhooks(session)
+        ]
+    print(json.dumps(docs, indent=2))
     return 0
 
 
 def _cmd_webhooks_rm(args: argparse.Namespace) -> int:
     from app.persistence import outbox
 
-    sessions, engine = _database()
-    try:
-        with sessions() as session:
-            if not outbox.delete_webhook(session, args.webhook):
-                print(f"error: WEBHOOK: no webhook {args.webhook!r}", file=sys.stderr)
-                return EXIT_BAD_INPUT
-    finally:
-        engine.dispose()
+    with _session() as session:
+        if not outbox.delete_webhook(session, args.webhook):
+            print(f"error: WEBHOOK: no webhook {args.webhook!r}", file=sys.stderr)
+            return EXIT_BAD_INPUT
     return 0
 
 
@@ -948,32 +946,24 @@ def _cmd_webhooks_deliveries(args: argparse.Namespace) -> int:
     from app.persistence import outbox
     from app.web.routes.webhooks import delivery_document
 
-    sessions, engine = _database()
-    try:
-        with sessions() as session:
-            if outbox.get_webhook(session, args.webhook) is None:
-                print(f"error: WEBHOOK: no webhook {args.webhook!r}", file=sys.stderr)
-                return EXIT_BAD_INPUT
-            rows = outbox.list_deliveries(session, args.webhook, args.status, args.limit)
-            print(json.dumps([delivery_document(d, n).model_dump(mode="json") for d, n in rows], indent=2))
-    finally:
-        engine.dispose()
+    with _session() as session:
+        if outbox.get_webhook(session, args.webhook) is None:
+            print(f"error: WEBHOOK: no webhook {args.webhook!r}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        rows = outbox.list_deliveries(session, args.webhook, args.status, args.limit)
+        print(json.dumps([delivery_document(d, n).model_dump(mode="json") for d, n in rows], indent=2))
     return 0
 
 
 def _cmd_webhooks_redeliver(args: argparse.Namespace) -> int:
     from app.persistence import outbox
 
-    sessions, engine = _database()
-    try:
-        with sessions() as session:
-            row = outbox.redeliver(session, args.webhook, args.delivery)
-            if row is None:
-                print(f"error: DELIVERY: no delivery {args.delivery!r} of webhook {args.webhook!r}", file=sys.stderr)
-                return EXIT_BAD_INPUT
-            print(json.dumps({"id": row.id, "status": row.status}, indent=2))
-    finally:
-        engine.dispose()
+    with _session() as session:
+        row = outbox.redeliver(session, args.webhook, args.delivery)
+        if row is None:
+            print(f"error: DELIVERY: no delivery {args.delivery!r} of webhook {args.webhook!r}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        print(json.dumps({"id": row.id, "status": row.status}, indent=2))
     return 0
 
 

@@ -40,6 +40,7 @@ from sqlalchemy import select
 
 from app.access.auth import Authenticator
 from app.access.keys import KeyStoreError, match
+from app.core.aio import cancel_and_wait
 from app.core.settings import Settings
 from app.persistence.db import AssetRow, BaselineRow
 
@@ -257,12 +258,8 @@ class FleetServer:
         log.info("serving the fleet over OPC UA", extra={"endpoint": self.settings.opcua_url})
 
     async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            try:
-                await self._task
-            except (asyncio.CancelledError, Exception):  # noqa: BLE001 - stopping
-                pass
+        await cancel_and_wait(self._task)
+        self._task = None
         if self.server is not None:
             await self.server.stop()
             self.server = None

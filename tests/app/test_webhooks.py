@@ -190,11 +190,11 @@ def test_a_notification_committed_before_a_kill_is_delivered_once_after_the_rest
             deadline = time.monotonic() + 120
             while True:
                 pending = http.get(f"/v1/webhooks/{hook_id}/deliveries").json()["items"]
-                if len(pending) == 2 and all(d["attempts"] >= 1 for d in pending) or time.monotonic() > deadline:
+                if len(pending) == 2 and all(d["last_error"] for d in pending) or time.monotonic() > deadline:
                     break
                 time.sleep(0.2)
         assert len(pending) == 2 and {d["status"] for d in pending} == {"pending"}, pending
-        assert all("ConnectError" in (d["last_error"] or "") for d in pending)
+        assert all("ConnectError" in (d["last_error"] or "") for d in pending), pending  # its port is closed
         ids = sorted(d["notification"]["id"] for d in pending)
         assert first.sigkill_group() == []
     finally:
