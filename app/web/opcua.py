@@ -21,8 +21,11 @@ subscription sees a data change.
 Security. Only Basic256Sha256 endpoints (Sign, SignAndEncrypt): the channel is signed with certificates, the
 server's own (``PLANETSCOPE_OPCUA_CERTIFICATE`` / ``_PRIVATE_KEY``, else a self-signed one made once in the data
 directory). A user signs in with an API key's name as user name and the key as password; it needs the ``read``
-scope, and reads, browses and monitors only its granted assets (any other is ``BadUserAccessDenied``). Nothing
-is writable, and no method may be called. Anonymous sessions are refused unless
+scope, and reads, browses below, registers and monitors only its granted assets (any other is
+``BadUserAccessDenied``; the ``Assets`` folder's listing names every asset's node); the key is looked up again
+at every request, so a revoked key or a changed grant applies at once. A session acts only on its own
+subscriptions, and none changes hands (TransferSubscriptions is refused: asyncua does not check who owns a
+subscription). Nothing is writable, and no method may be called. Anonymous sessions are refused unless
 ``PLANETSCOPE_OPCUA_ALLOW_ANONYMOUS`` is true: then they read every asset.
 """
 
@@ -103,8 +106,6 @@ class FleetServer:
         self._nodes: dict[str, dict[str, Any]] = {}
         self._seen: dict[str, tuple] = {}
         self._task: asyncio.Task | None = None
-        #: the assets each signed-in key's name is granted (filled at sign-in)
-        self.grants: dict[str, tuple] = {}
 
     # -------------------------------------------------------------- access
     def user_manager(self) -> Any:
@@ -124,14 +125,29 @@ class FleetServer:
                     found = match(outer.auth._keys(), password)
                 except KeyStoreError:
                     return None
-                if found is None or found.name != username:
+                if found is None or found.name != username or not ({"read", "admin"} & set(found.scopes)):
                     return None
-                if not ({"read", "admin"} & set(found.scopes)):
-                    return None
-                outer.grants[found.name] = tuple(found.assets)
-                return User(role=UserRole.User, name=found.name)
+                # the key's id, not its grants: each request looks the key up again (revoked: refused)
+                return User(role=UserRole.User, name=found.id)
 
         return KeyUsers()
+
+    def _key_assets(self, key_id: str) -> tuple | None:
+        """The assets the key ``key_id`` is granted now, or None when it is gone (revoked) or lost ``read``."""
+        try:
+            keys = self.auth._keys()
+        except KeyStoreError:
+            return None
+        for key in keys:
+            if key.id == key_id and {"read", "admin"} & set(key.scopes):
+                return tuple(key.assets)
+        return None
+
+    def _owned_subscriptions(self, user: Any) -> set[int]:
+        """The ids of the subscriptions made by the sessions of ``user`` (this very sign-in)."""
+        iserver = self.server.iserver
+        sessions = {s.session_id for s in iserver._external_sessions.values() if s.user is user}
+        return {i for i, sub in iserver.subscription_service.subscriptions.items() if sub.session_id in sessions}
 
     def ruleset(self) -> Any:
         ua = _ua()
@@ -140,60 +156,86 @@ class FleetServer:
 
         outer = self
         ids = ua.ObjectIds
-        read_like = {
-            ua.NodeId(ids.ReadRequest_Encoding_DefaultBinary): (
-                ua.ReadParameters,
-                lambda p: [n.NodeId for n in p.NodesToRead],
-            ),
-            ua.NodeId(ids.BrowseRequest_Encoding_DefaultBinary): (
-                ua.BrowseParameters,
-                lambda p: [n.NodeId for n in p.NodesToBrowse],
-            ),
-            ua.NodeId(ids.CreateMonitoredItemsRequest_Encoding_DefaultBinary): (
+
+        def request(name: str) -> Any:
+            return ua.NodeId(getattr(ids, f"{name}Request_Encoding_DefaultBinary"))
+
+        #: the requests that name nodes, and how to find them
+        reads_nodes = {
+            request("Read"): (ua.ReadParameters, lambda p: [n.NodeId for n in p.NodesToRead]),
+            request("Browse"): (ua.BrowseParameters, lambda p: [n.NodeId for n in p.NodesToBrowse]),
+            request("HistoryRead"): (ua.HistoryReadParameters, lambda p: [n.NodeId for n in p.NodesToRead]),
+            request("RegisterNodes"): (ua.RegisterNodesParameters, lambda p: list(p.NodesToRegister)),
+            request("CreateMonitoredItems"): (
                 ua.CreateMonitoredItemsParameters,
                 lambda p: [i.ItemToMonitor.NodeId for i in p.ItemsToCreate],
             ),
-            ua.NodeId(ids.HistoryReadRequest_Encoding_DefaultBinary): (
-                ua.HistoryReadParameters,
-                lambda p: [n.NodeId for n in p.NodesToRead],
-            ),
         }
+        #: the requests that name subscriptions: only the caller's own (asyncua does not check who owns one)
+        names_subscriptions = {
+            request("CreateMonitoredItems"): (ua.CreateMonitoredItemsParameters, lambda p: [p.SubscriptionId]),
+            request("ModifyMonitoredItems"): (ua.ModifyMonitoredItemsParameters, lambda p: [p.SubscriptionId]),
+            request("DeleteMonitoredItems"): (ua.DeleteMonitoredItemsParameters, lambda p: [p.SubscriptionId]),
+            request("SetMonitoringMode"): (ua.SetMonitoringModeParameters, lambda p: [p.SubscriptionId]),
+            request("SetTriggering"): (ua.SetTriggeringParameters, lambda p: [p.SubscriptionId]),
+            request("ModifySubscription"): (ua.ModifySubscriptionParameters, lambda p: [p.SubscriptionId]),
+            request("SetPublishingMode"): (ua.SetPublishingModeParameters, lambda p: list(p.SubscriptionIds)),
+            request("DeleteSubscriptions"): (ua.DeleteSubscriptionsParameters, lambda p: list(p.SubscriptionIds)),
+            request("Republish"): (ua.RepublishParameters, lambda p: [p.SubscriptionId]),
+        }
+        #: nothing is written, called or changed, and no subscription changes hands
         refused = {
-            ua.NodeId(i)
-            for i in (
-                ids.WriteRequest_Encoding_DefaultBinary,
-                ids.CallRequest_Encoding_DefaultBinary,
-                ids.AddNodesRequest_Encoding_DefaultBinary,
-                ids.DeleteNodesRequest_Encoding_DefaultBinary,
-                ids.AddReferencesRequest_Encoding_DefaultBinary,
-                ids.DeleteReferencesRequest_Encoding_DefaultBinary,
-                ids.RegisterServerRequest_Encoding_DefaultBinary,
-                ids.RegisterServer2Request_Encoding_DefaultBinary,
+            request(name)
+            for name in (
+                "Write",
+                "Call",
+                "AddNodes",
+                "DeleteNodes",
+                "AddReferences",
+                "DeleteReferences",
+                "RegisterServer",
+                "RegisterServer2",
+                "TransferSubscriptions",
+                "HistoryUpdate",
             )
         }
 
+        #: what a connection asks before it has a signed-in session
+        session_requests = {
+            request(name)
+            for name in ("CreateSession", "ActivateSession", "CloseSession", "GetEndpoints", "FindServers")
+        }
+
+        def decoded(kind: Any, body: Any) -> Any:
+            return struct_from_binary(kind, body.copy())
+
         class Grants(PermissionRuleset):
-            """Read-only, and each key's assets only."""
+            """Read-only; a key's own assets and its own subscriptions only; a revoked key at once."""
 
             def check_validity(self, user: Any, action_type: Any, body: Any) -> bool:
                 if action_type in refused:
                     return False
-                if user is None or action_type not in read_like:
-                    return True
+                if user is None:  # the session's creation and activation (the user manager decides), only
+                    return action_type in session_requests
                 if user.role == UserRole.Anonymous:
-                    return bool(outer.settings.opcua_allow_anonymous)
-                granted = outer.grants.get(user.name or "", ())
-                if "*" in granted:
-                    return True
-                kind, nodes = read_like[action_type]
+                    granted: tuple | None = ("*",) if outer.settings.opcua_allow_anonymous else None
+                else:
+                    granted = outer._key_assets(user.name or "")
+                if granted is None:
+                    return False
                 try:
-                    params = struct_from_binary(kind, body.copy())
+                    if action_type in names_subscriptions:
+                        kind, subscriptions = names_subscriptions[action_type]
+                        if not set(subscriptions(decoded(kind, body))) <= outer._owned_subscriptions(user):
+                            return False
+                    if action_type in reads_nodes and "*" not in granted:
+                        kind, nodes = reads_nodes[action_type]
+                        for node in nodes(decoded(kind, body)):
+                            asset = asset_of(node, outer.ns)
+                            if asset is not None and asset not in granted:
+                                return False
                 except Exception:  # noqa: BLE001 - a request that cannot be read is refused
                     return False
-                for node in nodes(params):
-                    asset = asset_of(node, outer.ns)
-                    if asset is not None and asset not in granted:
-                        return False
                 return True
 
         return Grants()

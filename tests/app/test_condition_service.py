@@ -224,3 +224,40 @@ def test_the_trend_draws_the_fused_band_and_the_events(turbine_service):
     bare = render_trend_png(doc["points"], asset_id="WTG-L")
     drawn = render_trend_png(doc["points"], asset_id="WTG-L", condition=doc["condition"], events=events)
     assert drawn != bare
+
+
+def test_a_reanalysis_gives_stored_diagnoses_their_evidence_and_the_condition_back(
+    turbine_service, monkeypatch, capsys
+):
+    """Diagnoses stored before the condition existed carry no evidence (migration 0011): ``planetscope
+    reanalyze`` gives them their likelihood again, and the condition comes back to what the records say. Here
+    the twin's evidence and condition are wiped as such a database would have them."""
+    import json
+
+    from sqlalchemy import delete, update
+
+    from app.cli import main
+    from app.persistence.db import AssetRow, ConditionEvidenceRow
+
+    client = turbine_service
+    before = _condition(client, "WTG-07b")
+    assert before["records"] >= 5 and before["state"] in ("watch", "alarm")
+    with client.app.state.writer() as session:
+        session.execute(delete(ConditionEvidenceRow).where(ConditionEvidenceRow.asset_id == "WTG-07b"))
+        session.execute(
+            update(AssetRow)
+            .where(AssetRow.asset_id == "WTG-07b")
+            .values(condition=None, condition_state=None, condition_rank=0)
+        )
+        session.commit()
+    assert _condition(client, "WTG-07b")["state"] == "learning"  # nothing counts: no record carries evidence
+    monkeypatch.setenv("PLANETSCOPE_DATA_DIR", str(client.settings.data_dir))
+    monkeypatch.setenv("PLANETSCOPE_DATABASE_URL", client.settings.sqlalchemy_url)
+    assert main(["reanalyze", "--asset", "WTG-07b", "--all"]) == 0
+    queued = json.loads(capsys.readouterr().out)
+    assert queued["queued"] == queued["selected"] > before["records"]  # the baseline's own records too
+    # re-analyses run after every other job: on a busy machine (CI) ten of them take minutes
+    after = _wait_condition(client, "WTG-07b", before["records"], timeout_s=900.0)
+    assert {k: after[k] for k in COMPARED} == {k: before[k] for k in COMPARED}
+    fleet = {a["asset_id"]: a for a in client.get("/v1/assets").json()["items"]}
+    assert fleet["WTG-07b"]["condition"] == {k: before[k] for k in COMPARED}

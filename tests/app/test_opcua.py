@@ -190,3 +190,57 @@ def test_the_server_certificate_is_kept_in_the_data_dir(fleet_ua):
     folder = Path(fleet_ua["service"].settings.data_dir) / "opcua"
     assert (folder / "server-certificate.der").stat().st_size > 0
     assert (folder / "server-private-key.pem").stat().st_mode & 0o077 == 0
+
+
+def test_a_session_acts_only_on_its_own_subscriptions(fleet_ua):
+    """asyncua does not check who owns a subscription: another key may neither take over (TransferSubscriptions)
+    nor delete, change or republish a subscription it did not make."""
+
+    async def go():
+        owner, other = _client(fleet_ua, "ops"), _client(fleet_ua, "scada")
+        await _secure(fleet_ua, owner)
+        await _secure(fleet_ua, other)
+        async with owner, other:
+            mine = await other.create_subscription(100, None)  # its own: allowed
+            subscription = await owner.create_subscription(100, None)
+            await subscription.subscribe_data_change(await _asset_node(owner, "WTG-02", "State"))
+            sid = subscription.subscription_id
+            for call in (
+                lambda: other.uaclient.transfer_subscriptions(
+                    ua.TransferSubscriptionsParameters(SubscriptionIds=[sid])
+                ),
+                lambda: other.uaclient.delete_subscriptions([sid]),
+                lambda: other.uaclient.set_publishing_mode(
+                    ua.SetPublishingModeParameters(PublishingEnabled=False, SubscriptionIds=[sid])
+                ),
+            ):
+                with pytest.raises(ua.uaerrors.BadUserAccessDenied):
+                    await call()
+            await mine.delete()
+            await subscription.delete()  # the owner may
+
+    asyncio.run(go())
+
+
+def test_a_revoked_key_is_refused_at_its_next_request(fleet_ua):
+    from app.access.keys import KeyStore
+
+    async def go():
+        ring = KeyStore(fleet_ua["service"].settings.api_keys_file)
+        name = "short-lived"
+        key = ring.create(name, ("read",), ("WTG-01",))
+        client = Client(fleet_ua["endpoint"], timeout=10)
+        client.application_uri = CLIENT_URI
+        client.set_user(name)
+        client.set_password(key)
+        await _secure(fleet_ua, client)
+        async with client:
+            state = await _asset_node(client, "WTG-01", "State")
+            assert await state.read_value() == "alarm"
+            await asyncio.to_thread(ring.revoke, name)
+            with pytest.raises(ua.uaerrors.BadUserAccessDenied):
+                for _ in range(50):  # the keys file is re-read when it changes (its mtime)
+                    await state.read_value()
+                    await asyncio.sleep(0.1)
+
+    asyncio.run(go())
