@@ -47,9 +47,12 @@ def parse_networks(text: str | Iterable[str] | None) -> tuple[Network, ...]:
 
 
 def _plain(address: Address) -> Address:
-    """The IPv4 address an IPv4-mapped IPv6 one carries (``::ffff:127.0.0.1`` is 127.0.0.1), else ``address``."""
-    if isinstance(address, ipaddress.IPv6Address) and address.ipv4_mapped is not None:
-        return address.ipv4_mapped
+    """The IPv4 address an IPv6 one carries and reaches (IPv4-mapped ``::ffff:127.0.0.1`` is 127.0.0.1; 6to4
+    ``2002:7f00:1::`` and Teredo carry one too), else ``address``."""
+    if isinstance(address, ipaddress.IPv6Address):
+        for carried in (address.ipv4_mapped, address.sixtofour, address.teredo[1] if address.teredo else None):
+            if carried is not None:
+                return carried
     return address
 
 
@@ -65,8 +68,9 @@ def refusal(address: Address, allowed: tuple[Network, ...] = ()) -> str | None:
         ("is_unspecified", "an unspecified"),
         ("is_private", "a private"),
         ("is_reserved", "a reserved"),
+        ("is_site_local", "a site-local"),
     ):
-        if getattr(plain, test):
+        if getattr(plain, test, False):
             return f"{plain} is {name} address"
     if not plain.is_global:  # e.g. 100.64.0.0/10, carrier-grade NAT
         return f"{plain} is not a public address"
@@ -75,13 +79,15 @@ def refusal(address: Address, allowed: tuple[Network, ...] = ()) -> str | None:
 
 @dataclass(frozen=True)
 class Target:
-    """A checked URL: its scheme, host (as written), port, and the addresses it resolved to, all allowed."""
+    """A checked URL: its scheme, host (in ASCII: an internationalised name in its IDNA form), port, the
+    ``Host`` header it is called with, and the addresses it resolved to, all allowed."""
 
     url: str
     scheme: str
     host: str
     port: int
     addresses: tuple[str, ...]
+    netloc: str = ""
 
 
 def check_syntax(url: str) -> tuple[str, str, int]:
@@ -101,7 +107,15 @@ def check_syntax(url: str) -> tuple[str, str, int]:
         raise UnsafeURL("the URL names no host")
     if parts.fragment:
         raise UnsafeURL("a URL may not have a fragment (#...)")
-    return parts.scheme, parts.hostname, port or (443 if parts.scheme == "https" else 80)
+    if port == 0:
+        raise UnsafeURL("port 0 is no port to call")
+    if any(ord(c) < 33 or ord(c) == 127 for c in url):
+        raise UnsafeURL("a URL may not hold spaces or control characters (percent-encode them)")
+    try:
+        host = parts.hostname.encode("idna").decode("ascii") if not parts.hostname.isascii() else parts.hostname
+    except UnicodeError:
+        raise UnsafeURL(f"the host {parts.hostname!r} is not a valid internationalised name") from None
+    return parts.scheme, host, port or (443 if parts.scheme == "https" else 80)
 
 
 def resolve(url: str, allowed: tuple[Network, ...] = ()) -> Target:
@@ -130,4 +144,7 @@ def resolve(url: str, allowed: tuple[Network, ...] = ()) -> Target:
                 "unless its operator lists the network in PLANETSCOPE_WEBHOOK_ALLOWED_NETWORKS"
             )
     unique = tuple(dict.fromkeys(str(_plain(a)) for a in found))
-    return Target(url=url, scheme=scheme, host=host, port=port, addresses=unique)
+    default = 443 if scheme == "https" else 80
+    shown = f"[{host}]" if ":" in host else host
+    netloc = shown if port == default and urlsplit(url).port is None else f"{shown}:{port}"
+    return Target(url=url, scheme=scheme, host=host, port=port, addresses=unique, netloc=netloc)

@@ -72,8 +72,10 @@ def _retry_after_s(value: str | None) -> float | None:
         pass
     try:
         when = email.utils.parsedate_to_datetime(value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, IndexError):
         return None
+    if when.tzinfo is None:  # "-0000": a time in UTC whose zone is not known (RFC 5322)
+        when = when.replace(tzinfo=dt.UTC)
     return max((when - dt.datetime.now(dt.UTC)).total_seconds(), 0.0)
 
 
@@ -155,6 +157,9 @@ class Deliverer:
                 trust_env=False,
                 transport=self._transport,
                 headers={"user-agent": "planetscope-webhooks/1"},
+                # a new connection per attempt: a pooled one is keyed by the pinned address alone, so two hosts on
+                # one address would share a TLS session whose certificate was checked for the first only
+                limits=httpx.Limits(max_keepalive_connections=0),
             )
         return self._client
 
@@ -219,7 +224,18 @@ class Deliverer:
                     )
 
     async def send(self, due: outbox.Due) -> Outcome:
-        """One attempt: check the URL, connect to the address checked, post the signed notification."""
+        """One attempt, within ``PLANETSCOPE_WEBHOOK_TIMEOUT_S`` in all (a receiver that trickles its answer is
+        cut off): check the URL, connect to the address checked, post the signed notification. Whatever goes
+        wrong is the attempt's outcome, never the batch's."""
+        try:
+            async with asyncio.timeout(self.settings.webhook_timeout_s):
+                return await self._attempt(due)
+        except TimeoutError:
+            return Outcome(False, error=f"no answer within {self.settings.webhook_timeout_s:g} s")
+        except Exception as exc:  # noqa: BLE001 - a URL or an answer no rule foresaw fails this attempt only
+            return Outcome(False, error=f"{type(exc).__name__}: {exc}"[:300])
+
+    async def _attempt(self, due: outbox.Due) -> Outcome:
         try:
             target = await asyncio.to_thread(netguard.resolve, due.url, self.allowed)
         except netguard.UnsafeURL as exc:
@@ -229,7 +245,7 @@ class Deliverer:
         pinned_host = f"[{address}]" if ":" in address else address
         pinned = urlunsplit((parts.scheme, f"{pinned_host}:{target.port}", parts.path or "/", parts.query, ""))
         headers = signed_headers(due, time.time())
-        headers["host"] = parts.netloc
+        headers["host"] = target.netloc
         extensions = {"sni_hostname": target.host} if target.scheme == "https" else {}
         try:
             async with self.client().stream(

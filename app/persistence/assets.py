@@ -211,10 +211,14 @@ def _refresh_noted(session: Session) -> None:
     outbox.write_noted(session)
 
 
-def _forget_noted(session: Session) -> None:
-    """At a rollback of the transaction: what it noted for the outbox is not notified."""
+def _forget_noted(session: Session, previous_transaction: Any) -> None:
+    """At a rollback of the whole transaction: what it noted for the outbox is not notified. A savepoint's
+    rollback forgets nothing: a notification noted on a row is decided at the commit on what the row is then
+    (:func:`app.persistence.outbox.write_noted`), so one of a row the savepoint took back is dropped there."""
     from app.persistence import outbox
 
+    if previous_transaction.parent is not None:  # a savepoint, or a flush's own transaction inside one
+        return
     outbox.forget_noted(session)
 
 
@@ -224,5 +228,5 @@ def keep_assets(maker: sessionmaker) -> sessionmaker:
     seen: call :func:`refresh_assets` for its assets in its transaction."""
     event.listen(maker, "after_flush", _note_assets)
     event.listen(maker, "before_commit", _refresh_noted)
-    event.listen(maker, "after_rollback", _forget_noted)
+    event.listen(maker, "after_soft_rollback", _forget_noted)
     return maker

@@ -391,7 +391,9 @@ def claim_due(session: Session, node: str, now: dt.datetime, lease_s: float, lim
             .join(WebhookRow, WebhookRow.id == DeliveryRow.webhook_id)
             .where(DeliveryRow.id == delivery_id)
         ).one_or_none()
-        if found is None:  # its webhook went meanwhile
+        if found is None:  # its webhook went meanwhile (deleted while this notification was written): no receiver
+            session.execute(delete(DeliveryRow).where(DeliveryRow.id == delivery_id))
+            session.commit()
             continue
         delivery, note, hook = found
         claimed.append(

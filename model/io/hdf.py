@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import io
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -67,7 +68,7 @@ def _scalar(value: Any) -> float | None:
     return None
 
 
-def _choose(fmt: str, channels: dict[str, np.ndarray], channel: str | None) -> str:
+def _choose(fmt: str, channels: Mapping[str, Any], channel: str | None) -> str:
     signals = [name for name in channels if name.rsplit("/", 1)[-1].strip().lower() not in AUX_NAMES]
     listing = ", ".join(repr(n) for n in signals)
     if not signals:

@@ -25,6 +25,9 @@ INSIDE = [
     ("http://[::ffff:127.0.0.1]/", "loopback"),  # IPv4-mapped: the IPv4 address it carries is checked
     ("http://100.64.0.1/", "not a public"),  # carrier-grade NAT
     ("http://224.0.0.1/", "multicast"),
+    ("http://[fec0::1]/", "site-local"),
+    ("http://[2002:7f00:1::1]/", "loopback"),  # 6to4: the IPv4 address it carries
+    ("http://[2001:0:4136:e378:8000:63bf:80ff:fffe]/", "loopback"),  # Teredo: its client, 127.0.0.1
 ]
 
 
@@ -57,6 +60,20 @@ def test_a_name_is_judged_by_every_address_it_resolves_to(monkeypatch):
         resolve("https://receiver.example.com/hook")
 
 
+def test_an_internationalised_name_is_called_by_its_idna_form(monkeypatch):
+    seen = []
+
+    def addresses(host, port, **kw):
+        seen.append(host)
+        return [(socket.AF_INET, socket.SOCK_STREAM, 6, "", ("93.184.216.34", port))]
+
+    monkeypatch.setattr(socket, "getaddrinfo", addresses)
+    target = resolve("https://exämple.com:8443/hook")
+    assert seen == ["xn--exmple-cua.com"] and target.host == "xn--exmple-cua.com"
+    assert target.netloc == "xn--exmple-cua.com:8443"
+    assert resolve("https://exämple.com/hook").netloc == "xn--exmple-cua.com"
+
+
 def test_a_name_that_does_not_resolve_is_refused():
     with pytest.raises(UnsafeURL, match="does not resolve"):
         resolve("https://no-such-host.invalid/hook")
@@ -73,6 +90,9 @@ def test_a_name_that_does_not_resolve_is_refused():
         ("https://93.184.216.34/#frag", "fragment"),
         ("https://93.184.216.34:99999/", "cannot be read"),
         ("https://93.184.216.34/" + "a" * 2100, "longer"),
+        ("https://93.184.216.34:0/", "port 0"),
+        ("https://93.184.216.34/a b", "spaces or control"),
+        ("https://93.184.216.34/?q=\x7f", "spaces or control"),
     ],
 )
 def test_only_plain_http_urls_are_called(url, why):

@@ -158,3 +158,23 @@ def test_a_disabled_webhook_gets_no_delivery_and_a_new_one_only_what_follows(wri
         late = outbox.create_webhook(session, "https://c.example", ["asset.silent"], None, None, None, "t")
         rows = list(session.query(DeliveryRow))
     assert [r.webhook_id for r in rows] == [on.id] and late.id != on.id
+
+
+def test_a_savepoint_rolled_back_forgets_only_what_it_took_back(writer):
+    """A failure noted before a savepoint is still notified when the savepoint rolls back (the whole transaction's
+    rollback forgets it: the test above)."""
+    with writer() as session:
+        session.add(JobRow(id="job_b", kind="template", status="running", params={}, owner="t"))
+        session.commit()
+        job = session.get(JobRow, "job_b")
+        job.status, job.error = "failed", {"title": "build failed"}
+        session.flush()
+        with pytest.raises(RuntimeError):
+            with session.begin_nested():
+                session.add(JobRow(id="job_c", kind="template", status="queued", params={}, owner="t"))
+                session.flush()
+                raise RuntimeError("the savepoint's work is taken back")
+        session.commit()
+        assert session.get(JobRow, "job_c") is None
+    (note,) = _notes(writer, "job.failed")
+    assert note.data["job_id"] == "job_b" and note.asset_id is None

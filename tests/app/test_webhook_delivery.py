@@ -296,3 +296,77 @@ def test_a_silent_asset_is_notified_once_per_silence(world):
         assert session.get(AssetRow, "WTG-S").silent_since is None  # the newer record ended the silence
         assert outbox.sweep_silent(session, newest + dt.timedelta(minutes=121), cadences) == ["WTG-S"]
         assert len(outbox.list_notifications(session, "asset.silent", "WTG-S", None, 10)) == 2
+
+
+def test_an_attempt_that_raises_fails_that_delivery_alone(world):
+    """Whatever an attempt meets (here a transport that raises what no rule foresaw) is its own failed attempt:
+    the other deliveries of the batch are recorded as they went."""
+    import httpx
+
+    writer, settings, _ = world
+
+    def handler(request):
+        if request.url.path == "/broken":
+            raise RuntimeError("a receiver no rule foresaw")
+        return httpx.Response(204)
+
+    broken = _webhook(writer, "http://127.0.0.1:1/broken")
+    fine = _webhook(writer, "http://127.0.0.1:2/fine")
+    _notify(writer, 1)
+    clock = Clock()
+    deliverer = Deliverer(settings, writer, "node-a", clock=clock, transport=httpx.MockTransport(handler))
+    _run(deliverer, clock, 1, 1)
+    _stop(deliverer)
+    rows = {r.webhook_id: r for r in _deliveries(writer)}
+    assert rows[fine.id].status == "delivered"
+    assert rows[broken.id].status == "pending" and "RuntimeError" in rows[broken.id].last_error
+    assert rows[broken.id].next_attempt_at > clock.start  # retried on its backoff, not at once
+
+
+def test_a_receiver_that_does_not_finish_its_answer_is_cut_off(world):
+    import httpx
+
+    writer, settings, _ = world
+    settings = settings.model_copy(update={"webhook_timeout_s": 0.3})
+
+    async def trickle(request):
+        await asyncio.sleep(30)  # a byte now and then would hold a per-read timeout for ever
+        return httpx.Response(204)
+
+    _webhook(writer, "http://127.0.0.1:1/slow")
+    _notify(writer, 1)
+    clock = Clock()
+    deliverer = Deliverer(settings, writer, "node-a", clock=clock, transport=httpx.MockTransport(trickle))
+    _run(deliverer, clock, 1, 1)
+    _stop(deliverer)
+    (row,) = _deliveries(writer)
+    assert row.status == "pending" and row.last_error == "no answer within 0.3 s"
+
+
+def test_the_attempt_connects_to_the_address_it_checked(world, monkeypatch):
+    """DNS rebinding: the name resolves to an allowed address when it is checked and to another one after. The
+    attempt goes to the address checked, with the name in its Host header."""
+    import socket
+
+    writer, settings, receiver = world
+    receiver.start()
+    real = socket.getaddrinfo
+    answers = {"n": 0}
+
+    def rebinding(host, port, *args, **kwargs):
+        if host != "receiver.test":
+            return real(host, port, *args, **kwargs)
+        answers["n"] += 1
+        address = "127.0.0.1" if answers["n"] == 1 else "10.255.255.1"  # first the check, then anyone else
+        return [(socket.AF_INET, socket.SOCK_STREAM, 6, "", (address, port))]
+
+    monkeypatch.setattr(socket, "getaddrinfo", rebinding)
+    _webhook(writer, f"http://receiver.test:{receiver.port}/hooks/pinned")
+    _notify(writer, 1)
+    clock = Clock()
+    deliverer = Deliverer(settings, writer, "node-a", clock=clock)
+    _run(deliverer, clock, 1, 1)
+    _stop(deliverer)
+    (got,) = receiver.accepted()
+    assert got["headers"]["host"] == f"receiver.test:{receiver.port}" and got["path"] == "/hooks/pinned"
+    assert answers["n"] == 1  # resolved once, by the guard

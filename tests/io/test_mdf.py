@@ -98,3 +98,16 @@ def test_a_truncated_or_foreign_file_is_not_valid_and_leaves_no_noise(capfd):
             read_record(b"\x89HDF\r\n\x1a\n" + b"\x00" * 64, format="mdf")
         assert "looks like hdf5" in exc.value.message
     assert "Exception ignored" not in capfd.readouterr().err
+
+
+def test_a_group_larger_than_the_cap_is_refused_before_it_is_decoded(monkeypatch):
+    """A compressed block of a few MB can decode to GB: the size is read from the block headers first."""
+    import model.io.mdf as mdf_module
+
+    data = _mdf([("ring", SIGNAL, "m/s^2"), ("other", OTHER, "m/s^2")])
+    monkeypatch.setattr(mdf_module, "MAX_GROUP_BYTES", SIGNAL.size * 8)  # one float64 channel's worth: two are more
+    decoded = []
+    monkeypatch.setattr(asammdf.MDF, "get", lambda self, *a, **k: decoded.append(a) or None)
+    with pytest.raises(RecordError) as exc:
+        read_record(data, format="mdf", channel="ring")
+    assert exc.value.field == "record" and "MiB are read" in exc.value.message and decoded == []
