@@ -226,6 +226,7 @@ def test_the_trend_draws_the_fused_band_and_the_events(turbine_service):
     assert drawn != bare
 
 
+@pytest.mark.slow  # ten re-analyses per backend (a minute or more); CI runs it
 def test_a_reanalysis_gives_stored_diagnoses_their_evidence_and_the_condition_back(
     turbine_service, monkeypatch, capsys
 ):

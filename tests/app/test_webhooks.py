@@ -163,6 +163,7 @@ def test_an_assets_expected_interval_is_set_and_cleared(hooked, monkeypatch):
     assert_problem(client.patch("/v1/assets/WTG-Q1", json={"expected_interval_s": 600}, headers=reader), 403)
 
 
+@pytest.mark.slow  # a real server killed and started again (about 25 s); CI runs it
 def test_a_notification_committed_before_a_kill_is_delivered_once_after_the_restart(tmp_path):
     """The receiver is down; a refused record's two notifications are committed and tried; the service is
     killed (SIGKILL, its workers with it); the receiver comes up; the restarted service delivers each once,
