@@ -103,7 +103,8 @@ class Metrics:
     def add_asset_gauges(self, read: Callable[[], Iterable[Any]]) -> None:
         """Per-asset gauges read from the fleet table at each scrape (``read()`` gives objects with
         ``asset_id``, ``state``, ``degree_percent``, ``looseness_probability``, ``latest_measured_at`` and
-        ``has_baseline``): one series per asset and gauge, so 5 × the fleet's size (docs/api.md, "GET /metrics")."""
+        ``has_baseline``, ``condition_state``): one series per asset and gauge, so 6 × the fleet's size (docs/api.md,
+        "GET /metrics")."""
 
         class _Collector:
             def collect(self) -> Any:
@@ -124,6 +125,11 @@ class Metrics:
                 baseline = GaugeMetricFamily(
                     "planetscope_asset_baseline", "1 when the asset has a baseline, else 0", labels=["asset_id"]
                 )
+                condition = GaugeMetricFamily(
+                    "planetscope_asset_condition_state",
+                    "the asset's condition fused over its records: 0 normal, 1 watch, 2 alarm (none while learning)",
+                    labels=["asset_id"],
+                )
                 for asset in read():
                     labels = [asset.asset_id]
                     if asset.state in STATE_VALUE:
@@ -134,7 +140,9 @@ class Metrics:
                         loose.add_metric(labels, asset.looseness_probability)
                     seen.add_metric(labels, asset.latest_measured_at.timestamp())
                     baseline.add_metric(labels, 1.0 if asset.has_baseline else 0.0)
-                yield from (state, degree, loose, seen, baseline)
+                    if getattr(asset, "condition_state", None) in STATE_VALUE:
+                        condition.add_metric(labels, STATE_VALUE[asset.condition_state])
+                yield from (state, degree, loose, seen, baseline, condition)
 
         self.registry.register(_Collector())
 

@@ -719,6 +719,8 @@ class AssetGauge:
     looseness_probability: float | None
     latest_measured_at: dt.datetime
     has_baseline: bool
+    #: the fused condition's state (learning, normal, watch, alarm; None: not computed)
+    condition_state: str | None = None
 
 
 def asset_gauges(session: Session) -> list[AssetGauge]:
@@ -731,6 +733,7 @@ def asset_gauges(session: Session) -> list[AssetGauge]:
             AssetRow.looseness_probability,
             AssetRow.latest_measured_at,
             BaselineRow.id.is_not(None),
+            AssetRow.condition_state,
         )
         .outerjoin(BaselineRow, BaselineRow.asset_id == AssetRow.asset_id)
         .order_by(AssetRow.asset_id)

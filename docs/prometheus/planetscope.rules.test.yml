@@ -89,6 +89,36 @@ tests:
               summary: "diagnoses take 9m 33s (95th percentile) from acceptance to outcome"
   - interval: 1m
     input_series:
+      # WTG-05's condition: normal, watch from minute 10, alarm from minute 20; WTG-06 learning (no sample)
+      - series: 'planetscope_asset_condition_state{asset_id="WTG-05",instance="api-a"}'
+        values: "0x9 1x9 2x20"
+      - series: 'planetscope_asset_condition_state{asset_id="WTG-05",instance="api-b"}'
+        values: "0x9 1x9 2x20"
+    alert_rule_test:
+      - eval_time: 5m
+        alertname: PlanetscopeAssetConditionWatch
+        exp_alerts: []
+      - eval_time: 15m
+        alertname: PlanetscopeAssetConditionWatch
+        exp_alerts:
+          - exp_labels:
+              severity: warning
+              asset_id: WTG-05
+            exp_annotations:
+              summary: "WTG-05: planet-bearing looseness watch (its condition over its records)"
+      - eval_time: 25m
+        alertname: PlanetscopeAssetConditionWatch
+        exp_alerts: []  # alarm now
+      - eval_time: 25m
+        alertname: PlanetscopeAssetConditionAlarm
+        exp_alerts:
+          - exp_labels:
+              severity: critical
+              asset_id: WTG-05
+            exp_annotations:
+              summary: "WTG-05: planet-bearing looseness alarm (its condition over its records)"
+  - interval: 1m
+    input_series:
       # two nodes scrape the same table: no dead letter for 30 min, then one, then two
       - series: 'planetscope_webhook_deliveries_stored{status="dead",instance="a"}'
         values: "0x30 1x10 2x30"

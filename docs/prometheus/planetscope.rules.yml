@@ -4,6 +4,23 @@
 groups:
   - name: planetscope-assets
     rules:
+      # the asset's condition fused over its records (docs/api.md, "GET /v1/assets/{asset_id}/condition"): the
+      # considered verdict, that one noisy record neither raises nor clears
+      - alert: PlanetscopeAssetConditionAlarm
+        expr: max by (asset_id) (planetscope_asset_condition_state) == 2
+        for: 1m
+        labels:
+          severity: critical
+        annotations:
+          summary: "{{ $labels.asset_id }}: planet-bearing looseness alarm (its condition over its records)"
+      - alert: PlanetscopeAssetConditionWatch
+        expr: max by (asset_id) (planetscope_asset_condition_state) == 1
+        for: 1m
+        labels:
+          severity: warning
+        annotations:
+          summary: "{{ $labels.asset_id }}: planet-bearing looseness watch (its condition over its records)"
+      # the latest record's own reading, for assets without a baseline yet or to see each record
       - alert: PlanetscopeAssetAlarm
         expr: max by (asset_id) (planetscope_asset_state) == 2
         for: 1m

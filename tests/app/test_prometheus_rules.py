@@ -11,8 +11,9 @@ import subprocess
 
 import pytest
 from prometheus_client.parser import text_string_to_metric_families
+from sqlalchemy import update
 
-from app.persistence.db import BaselineRow
+from app.persistence.db import AssetRow, BaselineRow
 from tests.support import PROJECT_ROOT
 from tests.support.fleet import Asset, seed_fleet
 from tests.support.service import start_service
@@ -61,6 +62,10 @@ def test_every_asset_has_its_gauges_and_the_scrape_passes_promtool(tmp_path):
                 )
             )
             session.commit()
+            # the fused condition of two assets (computed from their evidence in the service; set here)
+            for asset_id, condition in (("WTG-A1", "watch"), ("WTG-N1", "learning")):
+                session.execute(update(AssetRow).where(AssetRow.asset_id == asset_id).values(condition_state=condition))
+            session.commit()
         text = client.get("/metrics").text
     families = {f.name: f for f in text_string_to_metric_families(text)}
     by_asset = {
@@ -71,6 +76,7 @@ def test_every_asset_has_its_gauges_and_the_scrape_passes_promtool(tmp_path):
             "planetscope_asset_looseness_probability",
             "planetscope_asset_last_measurement_timestamp_seconds",
             "planetscope_asset_baseline",
+            "planetscope_asset_condition_state",
         )
     }
     state = by_asset["planetscope_asset_state"]
@@ -84,6 +90,8 @@ def test_every_asset_has_its_gauges_and_the_scrape_passes_promtool(tmp_path):
     baseline = by_asset["planetscope_asset_baseline"]
     assert len(seen) == len(baseline) == len(FLEET) and baseline["WTG-N1"] == 1.0
     assert sum(baseline.values()) == 1.0
+    # the record's alarm and the fused condition's watch side by side; learning has no sample
+    assert by_asset["planetscope_asset_condition_state"] == {"WTG-A1": 1.0}
     # the lint Prometheus' own tool applies to a scrape
     done = subprocess.run([_promtool(), "check", "metrics"], input=text, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
