@@ -230,27 +230,28 @@ def test_the_trend_draws_the_fused_band_and_the_events(turbine_service):
 def test_a_reanalysis_gives_stored_diagnoses_their_evidence_and_the_condition_back(
     turbine_service, monkeypatch, capsys
 ):
-    """Diagnoses stored before the condition existed carry no evidence (migration 0011): ``planetscope
-    reanalyze`` gives them their likelihood again, and the condition comes back to what the records say. Here
-    the twin's evidence and condition are wiped as such a database would have them."""
+    """Diagnoses analysed before the condition existed carry no change likelihood (migration 0011): ``planetscope
+    reanalyze`` gives them one, and the condition comes back to what the records say. Here the twin's results lose
+    their likelihood as such a database would have them (its evidence and condition go with it, through the
+    hooks)."""
+    import copy
     import json
 
-    from sqlalchemy import delete, update
+    from sqlalchemy import select
 
     from app.cli import main
-    from app.persistence.db import AssetRow, ConditionEvidenceRow
+    from app.persistence.db import ConditionEvidenceRow, DiagnosisRow
 
     client = turbine_service
     before = _condition(client, "WTG-07b")
     assert before["records"] >= 5 and before["state"] in ("watch", "alarm")
     with client.app.state.writer() as session:
-        session.execute(delete(ConditionEvidenceRow).where(ConditionEvidenceRow.asset_id == "WTG-07b"))
-        session.execute(
-            update(AssetRow)
-            .where(AssetRow.asset_id == "WTG-07b")
-            .values(condition=None, condition_state=None, condition_rank=0)
-        )
+        for row in session.scalars(select(DiagnosisRow).where(DiagnosisRow.asset_id == "WTG-07b")):
+            old = copy.deepcopy(row.result)
+            (old.get("severity", {}).get("baseline") or {}).pop("likelihood", None)
+            row.result = old
         session.commit()
+        assert session.scalar(select(ConditionEvidenceRow).where(ConditionEvidenceRow.asset_id == "WTG-07b")) is None
     assert _condition(client, "WTG-07b")["state"] == "learning"  # nothing counts: no record carries evidence
     monkeypatch.setenv("PLANETSCOPE_DATA_DIR", str(client.settings.data_dir))
     monkeypatch.setenv("PLANETSCOPE_DATABASE_URL", client.settings.sqlalchemy_url)
@@ -258,7 +259,7 @@ def test_a_reanalysis_gives_stored_diagnoses_their_evidence_and_the_condition_ba
     queued = json.loads(capsys.readouterr().out)
     assert queued["queued"] == queued["selected"] > before["records"]  # the baseline's own records too
     # re-analyses run after every other job: on a busy machine (CI) ten of them take minutes
-    after = _wait_condition(client, "WTG-07b", before["records"], timeout_s=900.0)
+    after = _wait_condition(client, "WTG-07b", before["records"], timeout_s=300.0)
     assert {k: after[k] for k in COMPARED} == {k: before[k] for k in COMPARED}
     fleet = {a["asset_id"]: a for a in client.get("/v1/assets").json()["items"]}
     assert fleet["WTG-07b"]["condition"] == {k: before[k] for k in COMPARED}
