@@ -51,7 +51,7 @@ async def run_worker(settings: Settings) -> int:
     from app.persistence.sessions import WriteSessions
 
     await asyncio.to_thread(db.migrate, settings.sqlalchemy_url)
-    engine = db.make_engine(settings.sqlalchemy_url)
+    engine = db.make_engine(settings.sqlalchemy_url, idle_in_transaction_s=2 * settings.lease_s)
     metrics = Metrics()
     exporter = None
     if settings.metrics_port is not None:

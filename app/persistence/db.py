@@ -373,8 +373,13 @@ class DeliveryRow(Base):
     )
 
 
-def make_engine(url: str) -> Engine:
-    """An engine for ``url``; SQLite gets WAL, full fsync, foreign keys and a 30 s busy timeout."""
+def make_engine(url: str, idle_in_transaction_s: float | None = None) -> Engine:
+    """An engine for ``url``; SQLite gets WAL, full fsync, foreign keys and a 30 s busy timeout.
+
+    PostgreSQL with ``idle_in_transaction_s``: a session idle inside a transaction that long is ended by the
+    server (``idle_in_transaction_session_timeout``), so a node paused or hung mid-transaction (SIGSTOP, a
+    frozen VM) does not hold its row locks until it resumes: the job rows it held stay reclaimable by the
+    others after their lease (PLANETSCOPE_LEASE_S)."""
     if url.startswith("sqlite"):
         path = url.split("///", 1)[-1]
         if path and path != ":memory:":
@@ -393,7 +398,10 @@ def make_engine(url: str) -> Engine:
             cursor.close()
 
         return engine
-    return create_engine(url, pool_pre_ping=True, pool_size=8, max_overflow=16)
+    connect_args: dict[str, Any] = {}
+    if idle_in_transaction_s is not None:
+        connect_args["options"] = f"-c idle_in_transaction_session_timeout={int(idle_in_transaction_s * 1000)}"
+    return create_engine(url, pool_pre_ping=True, pool_size=8, max_overflow=16, connect_args=connect_args)
 
 
 #: the PostgreSQL advisory lock key that serialises migrations (any 64-bit number of our own: "plnt" "mgrt")

@@ -70,7 +70,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings: Settings = app.state.settings
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     await asyncio.to_thread(migrate, settings.sqlalchemy_url)
-    engine = make_engine(settings.sqlalchemy_url)
+    engine = make_engine(settings.sqlalchemy_url, idle_in_transaction_s=2 * settings.lease_s)
     sessionmaker = make_sessionmaker(engine)
     writer = WriteSessions(engine)
     app.state.engine, app.state.sessionmaker, app.state.writer = engine, sessionmaker, writer
