@@ -921,11 +921,11 @@ def _cmd_webhooks_add(args: argparse.Namespace) -> int:
 
 def _cmd_webhooks_list(args: argparse.Namespace) -> int:
     from app.persistence import outbox
-    from app.web.routes.webhooks import _counts, webhook_document
+    from app.web.routes.webhooks import webhook_document
 
     with _session() as session:
         docs = [
-            webhook_document(r, deliveries=_counts(session, r.id)).model_dump(mode="json")
+            webhook_document(r, deliveries=outbox.delivery_counts(session, r.id)).model_dump(mode="json")
             for r in outbox.list_webhooks(session)
         ]
     print(json.dumps(docs, indent=2))

@@ -308,9 +308,13 @@ def list_deliveries(
     return [(d, n) for d, n in session.execute(query.order_by(*order).limit(limit)).all()]
 
 
-def delivery_counts(session: Session) -> dict[str, int]:
-    """How many deliveries are pending, delivered and dead (the ``/metrics`` gauge)."""
-    counts = dict(session.execute(select(DeliveryRow.status, func.count()).group_by(DeliveryRow.status)).all())
+def delivery_counts(session: Session, webhook_id: str | None = None) -> dict[str, int]:
+    """How many deliveries (of ``webhook_id``; None: of every webhook, the ``/metrics`` gauge) are pending,
+    delivered and dead."""
+    query = select(DeliveryRow.status, func.count()).group_by(DeliveryRow.status)
+    if webhook_id is not None:
+        query = query.where(DeliveryRow.webhook_id == webhook_id)
+    counts = dict(session.execute(query).all())
     return {s: int(counts.get(s, 0)) for s in DELIVERY_STATUSES}
 
 
@@ -339,7 +343,6 @@ class Due:
     secret: str
     notification_id: str
     body: bytes
-    created_at: dt.datetime
     window_start: dt.datetime
     webhook_id: str
 
@@ -404,7 +407,6 @@ def claim_due(session: Session, node: str, now: dt.datetime, lease_s: float, lim
                 secret=hook.secret,
                 notification_id=note.id,
                 body=body_of(note),
-                created_at=note.created_at,
                 window_start=delivery.window_start,
                 webhook_id=hook.id,
             )

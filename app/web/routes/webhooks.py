@@ -85,19 +85,6 @@ async def checked_url(url: str, settings: Any) -> str:
     return url
 
 
-def _counts(session: Any, webhook_id: str) -> dict[str, int]:
-    from sqlalchemy import func, select
-
-    found = dict(
-        session.execute(
-            select(DeliveryRow.status, func.count())
-            .where(DeliveryRow.webhook_id == webhook_id)
-            .group_by(DeliveryRow.status)
-        ).all()
-    )
-    return {s: int(found.get(s, 0)) for s in outbox.DELIVERY_STATUSES}
-
-
 def _missing(webhook_id: str) -> Problem:
     return Problem(404, f"no webhook {webhook_id!r}")
 
@@ -125,7 +112,9 @@ async def post_webhook(
 @router.get("/webhooks", response_model=WebhookList, summary="the webhooks (admin)", responses=PROBLEM_RESPONSES)
 async def list_webhooks(db: DatabaseDep, principal: AdminKey) -> WebhookList:
     def read(session: Any) -> list[Webhook]:
-        return [webhook_document(r, deliveries=_counts(session, r.id)) for r in outbox.list_webhooks(session)]
+        return [
+            webhook_document(r, deliveries=outbox.delivery_counts(session, r.id)) for r in outbox.list_webhooks(session)
+        ]
 
     return WebhookList(items=await db.read(read))
 
@@ -136,7 +125,7 @@ async def list_webhooks(db: DatabaseDep, principal: AdminKey) -> WebhookList:
 async def get_webhook(db: DatabaseDep, webhook_id: WebhookId, principal: AdminKey) -> Webhook:
     def read(session: Any) -> Webhook | None:
         row = outbox.get_webhook(session, webhook_id)
-        return None if row is None else webhook_document(row, deliveries=_counts(session, row.id))
+        return None if row is None else webhook_document(row, deliveries=outbox.delivery_counts(session, row.id))
 
     found = await db.read(read)
     if found is None:
