@@ -192,9 +192,11 @@ def _first_day(days: np.ndarray, degree: np.ndarray, level: float) -> float | No
     return float(days[hit[0]]) if hit.size else None
 
 
-def run_turbine(job: Job) -> dict[str, Any]:
+def simulate_turbine(job: Job) -> tuple[dict[str, Any], dict[float, list[dict]], dict[str, Any]]:
+    """The signal-level half of a turbine: its learned baseline and its pools of judged records (each a change's
+    likelihood, by the service's code), with the random generator's state for drawing its year. Returns
+    (outcome so far, pools by degree, generator state)."""
     from app.persistence import learning
-    from model.diagnosis import condition as cond
 
     started = time.process_time()
     world = vf.load_world(job.world)
@@ -219,7 +221,7 @@ def run_turbine(job: Job) -> dict[str, Any]:
                 break
     if learned is None:
         out["refused"] = True
-        return out
+        return out, {}, {}
     doc = {"id": "bl", "classes": {k: v.to_json() for k, v in learned.items()}, "history": []}
     out["window_records"] = len(readings)
     # the pools
@@ -242,6 +244,31 @@ def run_turbine(job: Job) -> dict[str, Any]:
             if lk["covered"]:
                 entries.append(lk)
         pool[float(g)] = entries
+    if job.check and job.loose and any(pool.values()):
+        # signal level at the true degree, against the pool at the same grid point: the change's median degree
+        checks = []
+        for g in (20.0, 40.0, 60.0):
+            prepared, banks = _analysed(world, turbine, rng, {planet: g})
+            lk = _likelihood(prepared, banks, doc)
+            if lk["covered"] and pool[g]:
+                feature = [e["change"] for e in pool[g]]
+                checks.append({"degree": g, "signal": lk["change"], "feature": float(np.median(feature))})
+        out["checks"] = checks
+    out["simulate_cpu_s"] = time.process_time() - started
+    return out, pool, rng.bit_generator.state
+
+
+def judge_turbine(job: Job, out: dict[str, Any], pool: dict[float, list[dict]], state: dict[str, Any]) -> dict:
+    """The condition's half of a turbine: its year of records drawn from the pools (the generator resumed from
+    ``state``) and fused by the condition's code, at the moments the report reads it."""
+    from model.diagnosis import condition as cond
+
+    out = dict(out)
+    if out.get("refused"):
+        return out
+    started = time.process_time()
+    rng = np.random.default_rng()
+    rng.bit_generator.state = state
     out["pool"] = {float(g): float(np.median([e["change"] for e in entries])) for g, entries in pool.items() if entries}
     # what each pooled record says of "no change" against its best degree: log p(d = 0) − max_d log p(d)
     out["pool_healthy_log"] = {
@@ -330,21 +357,65 @@ def run_turbine(job: Job) -> dict[str, Any]:
         np.random.default_rng(job.index).shuffle(shuffled)
         a, b = cond.fuse(shuffled).as_dict(), cond.fuse(evidence).as_dict()
         out["order_same"] = a == b
-    if job.check and job.loose:
-        # signal level at the true degree, against the pool at the same grid point: the change's median degree
-        checks = []
-        for g in (20.0, 40.0, 60.0):
-            prepared, banks = _analysed(world, turbine, rng, {planet: g})
-            lk = _likelihood(prepared, banks, doc)
-            if lk["covered"]:
-                feature = [e["change"] for e in pool[g]]
-                checks.append({"degree": g, "signal": lk["change"], "feature": float(np.median(feature))})
-        out["checks"] = checks
-    out["cpu_s"] = time.process_time() - started
+    out["cpu_s"] = out.get("simulate_cpu_s", 0.0) + time.process_time() - started
     return out
 
 
-# ------------------------------------------------------------------ report
+def save_pools(path: Path, job: Job, out: dict[str, Any], pool: dict[float, list[dict]], state: dict) -> None:
+    """A turbine's signal-level half as a NumPy archive (no pickled objects), so the condition can be judged again
+    on the very same records (``--from-pools``)."""
+    import json
+
+    rows = [(g, e) for g, entries in pool.items() for e in entries]
+    grids = {len(e["grid"]) for _, e in rows}
+    width = grids.pop() if len(grids) == 1 else 0
+    if grids:
+        raise ValueError(f"{path.name}: pooled records on degree grids of different lengths {sorted(grids)}")
+    meta = {"job": dataclasses.asdict(job), "out": out, "state": state, "degrees": sorted(pool)}
+    np.savez_compressed(
+        path,
+        meta=np.array(json.dumps(meta, default=float)),
+        g=np.array([g for g, _ in rows], dtype=float),
+        grid=np.array(rows[0][1]["grid"] if rows else [], dtype=float),
+        log=np.array([e["log"] for _, e in rows], dtype=float).reshape(len(rows), width),
+        u=np.array([e["u"] for _, e in rows], dtype=float),
+        quality=np.array([e["quality"] for _, e in rows], dtype="U9"),
+        change=np.array([np.nan if e["change"] is None else e["change"] for _, e in rows], dtype=float),
+    )
+
+
+def load_pools(path: Path) -> tuple[Job, dict[str, Any], dict[float, list[dict]], dict]:
+    """What :func:`save_pools` wrote."""
+    import json
+
+    with np.load(path, allow_pickle=False) as z:
+        meta = json.loads(str(z["meta"]))
+        pool: dict[float, list[dict]] = {float(g): [] for g in meta["degrees"]}
+        grid = z["grid"]
+        for g, log, u, q, ch in zip(z["g"], z["log"], z["u"], z["quality"], z["change"], strict=True):
+            change = None if np.isnan(ch) else float(ch)
+            pool[float(g)].append({"log": log, "grid": grid, "u": float(u), "quality": str(q), "change": change})
+    return Job(**meta["job"]), meta["out"], pool, meta["state"]
+
+
+def _pools_path(folder: Path, job: Job) -> Path:
+    return folder / f"{job.world}-{job.seed}-{job.index:03d}.npz"
+
+
+def run_turbine(job: Job, pools_dir: str | None = None) -> dict[str, Any]:
+    """One turbine, both halves; its pools kept in ``pools_dir`` when given."""
+    out, pool, state = simulate_turbine(job)
+    if pools_dir is not None:
+        save_pools(_pools_path(Path(pools_dir), job), job, out, pool, state)
+    return judge_turbine(job, out, pool, state)
+
+
+def rejudge(path: str) -> dict[str, Any]:
+    """The condition's half of a turbine again, on the pools an earlier run kept."""
+    job, out, pool, state = load_pools(Path(path))
+    return judge_turbine(job, out, pool, state)
+
+
 def _rate(k: int, n: int) -> str:
     if n == 0:
         return "— (none)"
@@ -512,6 +583,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     parser.add_argument("--raw", type=Path, default=None, help="keep every turbine's outcome here (JSON)")
     parser.add_argument("--from-raw", type=Path, default=None, help="report the outcomes of an earlier --raw")
+    parser.add_argument("--pools", type=Path, default=None, help="keep every turbine's judged records here (.npz)")
+    parser.add_argument(
+        "--from-pools",
+        type=Path,
+        default=None,
+        help="judge the condition again on the records an earlier --pools kept (no simulation)",
+    )
     args = parser.parse_args(argv)
     worlds = vf.WORLDS if args.world == "both" else (args.world,)
     wall = time.time()
@@ -525,11 +603,20 @@ def main(argv: list[str] | None = None) -> int:
         results, minutes = saved["results"], saved["minutes"]
         stamp, commit = saved.get("stamp", stamp), saved.get("commit", "")
     else:
+        import functools
+
         _init(args.cache)
+        if args.from_pools is not None:
+            work, items = rejudge, [str(_pools_path(args.from_pools, j)) for j in jobs]
+        else:
+            if args.pools is not None:
+                args.pools.mkdir(parents=True, exist_ok=True)
+            work = functools.partial(run_turbine, pools_dir=None if args.pools is None else str(args.pools))
+            items = jobs
         with multiprocessing.get_context("spawn").Pool(
             args.processes, initializer=_init, initargs=(args.cache,)
         ) as pool:
-            for i, r in enumerate(pool.imap_unordered(run_turbine, jobs), 1):
+            for i, r in enumerate(pool.imap_unordered(work, items), 1):
                 results.append(r)
                 if sys.stderr.isatty():
                     print(f"\r{i}/{len(jobs)} turbines", end="", file=sys.stderr, flush=True)
