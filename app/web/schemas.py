@@ -629,6 +629,11 @@ class ConditionTransition(BaseModel):
     from_state: str = Field(..., alias="from")
     to: str
     diagnosis_id: str
+    reason: Literal["degree", "unexplained"] | None = Field(
+        None,
+        description="`degree`: the degree's probabilities made it; `unexplained`: watch for a sustained change no "
+        "modelled cause describes (null: computed before the reason was recorded)",
+    )
 
     model_config = ConfigDict(populate_by_name=True, serialize_by_alias=True)
 
@@ -639,6 +644,9 @@ class AssetCondition(ConditionSummary):
     asset_id: str
     exceedance: dict[str, float] = Field(
         default_factory=dict, description="P(degree ≥ the watch threshold), P(degree ≥ the alarm threshold)"
+    )
+    unexplained_change_probability: float | None = Field(
+        None, description="P(a sustained change that no modelled cause describes): it raises watch, never alarm"
     )
     onset_at: dt.datetime | None = Field(None, description="the looseness paths' median onset, when P ≥ 0.5")
     growth_percent_per_30d: float | None = Field(None, description="the degree's growth, when P ≥ 0.5 [% per 30 d]")

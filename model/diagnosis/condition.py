@@ -27,11 +27,44 @@ error, so they are not independent evidence). A sum over records does not
 depend on their order: records are sorted by time and id first, so any
 arrival order gives the same floating-point result.
 
+A sustained change that no modelled cause describes is evidence that
+*something* changed, though not of a degree: a second channel. Record i is
+*unexplained* (c_i = 1) when the broad model beats every modelled cause by
+:data:`UNEXPLAINED_MARGIN` (u_i − max_d ℓ_i(d) ≥ b). A healthy turbine's
+records are unexplained at a rate p₀ of its own, a changed one's at a higher
+p₁; with an unexplained change from t_u (prior onset rate
+:data:`UNEXPLAINED_ONSET_RATE_PER_YEAR`, no earlier than
+:data:`UNEXPLAINED_BEFORE_DAYS` into the episode, so that p₀ is the
+turbine's own),
+
+    p(c | t_u) = BB(c_{t_i < t_u}; α₀, β₀) BB(c_{t_i ≥ t_u}; α₁, β₁)
+    p(c | none) = (1 − h) BB(c; α₀, β₀) + h BB(c; α₁, β₁)                                    (115)
+
+with BB the Beta–Bernoulli marginal of a sequence (p₀ ~ Beta(α₀, β₀),
+p₁ ~ Beta(α₁, β₁): :data:`UNEXPLAINED_RATE_BEFORE`, :data:`UNEXPLAINED_RATE_AFTER`),
+and h (:data:`UNEXPLAINED_STEADY_SHARE`) the share of healthy turbines whose
+records are unexplained as often as a changed one's. A turbine unexplained as
+often as it ever was is not changed, whatever its rate.
+
+A turbine's records share its model error (its pins, path and constants), so
+they read its true degree d through a scale of its own, d_read = s d, with
+ln s ~ N(0, σ_s²) over turbines (:data:`READING_SCALE_SIGMA`). The paths'
+rates are flat in log r, so the records' paths are paths of the read degree,
+and the true degree's probabilities follow from them:
+
+    P(d ≥ x) = Σ_k w_k P(d_read ≥ s_k x)                                                    (116)
+
+over Gauss–Hermite nodes s_k (weights w_k); the degree's posterior, the
+growth and the projected alarm are read through s the same way.
+
 The state rule (Eq. 114), in one sentence: *a state is entered when the fused
 probability that the degree is at or above its threshold reaches*
 :data:`ENTER_PROBABILITY` *and left only when that probability falls below*
-:data:`LEAVE_PROBABILITY` *or at a maintenance event*. It is applied record
-by record in time order, so one noisy record neither raises nor clears it.
+:data:`LEAVE_PROBABILITY` *or at a maintenance event*; for watch, an
+unexplained change counts with the degree at or above the watch threshold,
+P = P(d ≥ 20 %) + (1 − P(d ≥ 20 %)) P(U), the two channels' evidence being
+independent (an alarm needs a degree). It is applied record by record in time order, so
+one noisy record neither raises nor clears it.
 
 Pure numerical code: times are seconds since the epoch (UTC), degrees in %.
 """
@@ -56,13 +89,38 @@ GROWTH_RATES = np.geomspace(0.02, 10.0, 96)
 UNEXPLAINED_SHARE = 0.02
 #: τ of Eq. 113: how much one record weighs (its log likelihood's factor)
 RECORD_WEIGHT = 1.0
+#: Prior rate of an unexplained change's onset [1/turbine-year] (Eq. 115): a sustained change no modelled cause
+#: describes (a fault outside the bank, a new path, a failing sensor that still passes the checks) is as rare as
+#: the looseness onset
+UNEXPLAINED_ONSET_RATE_PER_YEAR = 0.1
+#: b of Eq. 115 [nats]: a record is unexplained when the broad model beats every modelled cause by this much
+UNEXPLAINED_MARGIN = 10.0  # tuning split: no healthy record of the perturbed world, 95 % of loose literature ones
+#: (α₀, β₀) and (α₁, β₁) of Eq. 115: the rate of unexplained records of a healthy turbine and after a change,
+#: Beta distributions fitted by their moments to the tuning split's turbines (benchmarks/condition_constants.py:
+#: both worlds' healthy turbines; the literature world's loose ones at 20 % and more)
+UNEXPLAINED_RATE_BEFORE = (0.06, 0.60)
+UNEXPLAINED_RATE_AFTER = (1.95, 0.11)
+#: h of Eq. 115: the share of healthy turbines whose records are unexplained as often as a changed one's (rate
+#: ≥ 0.5 on the tuning split: 25 of 195); without a change, a turbine's rate is one of theirs with this weight,
+#: so a turbine unexplained from its first record on is not read as changed
+UNEXPLAINED_STEADY_SHARE = 0.13
+#: An unexplained change starts no earlier than this far into the episode [days]: its records before are the
+#: turbine's own rate p₀
+UNEXPLAINED_BEFORE_DAYS = 7.0
+#: σ of ln s, a turbine's reading scale (Eq. 116): the spread over turbines of how one turbine's records read its
+#: true degree of change, shared by all of them (its pins, path and constants); 0 weighs records as if the
+#: reading were exact. Set on the tuning split by the fused degree's interval coverage (docs/validation-fleet.md)
+READING_SCALE_SIGMA = 0.12  # tuning split: 0.26 covered 100 %, 0.12 covered 85 % at 30 % and 83 % at 50 %
+#: Gauss–Hermite nodes over ln s
+READING_SCALE_NODES = 7
 #: Eq. 114: a state is entered at this probability of its threshold, and left below LEAVE_PROBABILITY
 ENTER_PROBABILITY = 0.5
 LEAVE_PROBABILITY = 0.1
 #: Eq. 114 in one sentence, as the answer states it
 RULE = (
     "A state is entered when the fused probability that the degree is at or above its threshold (watch 20 %, "
-    "alarm 50 %) reaches 0.5, and left only when that probability falls below 0.1 or at a maintenance event."
+    "alarm 50 %) reaches 0.5, and left only when that probability falls below 0.1 or at a maintenance event; "
+    "for watch, a sustained change that no modelled cause explains counts with the degree at or above 20 %."
 )
 #: The onset grid's step [days] (finer onsets are not told apart by records a few hours apart) and most points
 ONSET_STEP_DAYS = 0.5
@@ -100,6 +158,8 @@ class Condition:
     degree_percent: float | None = None
     interval_percent: tuple[float, float] | None = None
     looseness_probability: float | None = None
+    #: P(a sustained change no modelled cause describes) (Eq. 115)
+    unexplained_change_probability: float | None = None
     exceedance: dict[str, float] = field(default_factory=dict)
     since: float | None = None  # s since the epoch: when the state left normal (None while normal)
     onset_at: float | None = None  # median onset of the looseness paths [s since the epoch], when P ≥ 0.5
@@ -125,6 +185,7 @@ class Condition:
             "degree_percent": self.degree_percent,
             "interval_percent": list(self.interval_percent) if self.interval_percent else None,
             "looseness_probability": self.looseness_probability,
+            "unexplained_change_probability": self.unexplained_change_probability,
             "exceedance": self.exceedance,
             "since": iso(self.since),
             "onset_at": iso(self.onset_at),
@@ -164,22 +225,102 @@ def _sorted_unique(evidence: Sequence[Evidence]) -> list[Evidence]:
 def record_log_likelihood(e: Evidence, degrees: np.ndarray) -> np.ndarray:
     """ℓ̃_i of Eq. 113 at ``degrees`` [%]: the record's likelihood interpolated linearly in log (held beyond its
     grid's top), mixed with the unexplained share, less its maximum (only differences between paths count)."""
+    return record_terms(e, degrees)[0]
+
+
+def record_terms(e: Evidence, degrees: np.ndarray) -> tuple[np.ndarray, float]:
+    """ℓ̃_i at ``degrees`` [%] (Eq. 113), less its maximum, and the margin u_i − max_d ℓ_i(d) by which the broad
+    model beats every modelled cause [nats] (Eq. 115; −inf without a broad model)."""
     grid = np.asarray(e.degree_percent, dtype=float)
     ll = np.asarray(e.log_likelihood, dtype=float)
     finite = np.isfinite(ll)
     # a degree a family does not reach reads as the nearest it does (the record says nothing finer there)
     g, v = grid[finite], ll[finite]
     if g.size == 0:
-        return np.zeros(np.shape(degrees))
+        return np.zeros(np.shape(degrees)), -math.inf
     at = np.clip(degrees, g[0], g[-1])
     out = np.interp(at, g, v)
     # degree 0 (a healthy path) is the grid's own first value when it is finite
     if finite[0]:
         out = np.where(np.asarray(degrees) <= 0.0, ll[0], out)
-    top = max(float(v.max()), float(e.unexplained_log_evidence))
-    return np.logaddexp(
-        math.log1p(-UNEXPLAINED_SHARE) + out - top, math.log(UNEXPLAINED_SHARE) + e.unexplained_log_evidence - top
-    )
+    u = float(e.unexplained_log_evidence)
+    best = float(v.max())
+    top = max(best, u)
+    table = np.logaddexp(math.log1p(-UNEXPLAINED_SHARE) + out - top, math.log(UNEXPLAINED_SHARE) + u - top)
+    return table, u - best
+
+
+class _UnexplainedChannel:
+    """Eq. 115 over the onset grid: the Beta–Bernoulli change point of a turbine's rate of unexplained records."""
+
+    def __init__(self, onsets: np.ndarray, start: float, step_days: float) -> None:
+        self.onsets = onsets
+        p_point = 1.0 - math.exp(-UNEXPLAINED_ONSET_RATE_PER_YEAR * step_days / 365.25)
+        allowed = onsets >= start + UNEXPLAINED_BEFORE_DAYS * DAY_S
+        self.log_prior = np.where(allowed, math.log(p_point), -np.inf)
+        self.log_prior_none = math.log(max(1.0 - p_point * int(allowed.sum()), 1e-12))
+        self.n_before = np.zeros(onsets.size)
+        self.k_before = np.zeros(onsets.size)
+        self.n_after = np.zeros(onsets.size)
+        self.k_after = np.zeros(onsets.size)
+
+    @staticmethod
+    def _log_bb(k: np.ndarray, n: np.ndarray, ab: tuple[float, float]) -> np.ndarray:
+        a, b = ab
+        return special.betaln(a + k, b + n - k) - special.betaln(a, b)
+
+    def add(self, at_s: float, unexplained: bool) -> float:
+        """Count record (time [s], c_i) and return P(an unexplained change by now)."""
+        after = self.onsets <= at_s
+        c = 1.0 if unexplained else 0.0
+        self.n_after[after] += 1.0
+        self.k_after[after] += c
+        self.n_before[~after] += 1.0
+        self.k_before[~after] += c
+        log_u = (
+            self.log_prior
+            + self._log_bb(self.k_before, self.n_before, UNEXPLAINED_RATE_BEFORE)
+            + self._log_bb(self.k_after, self.n_after, UNEXPLAINED_RATE_AFTER)
+        )
+        n, k = np.array(self.n_before[0] + self.n_after[0]), np.array(self.k_before[0] + self.k_after[0])
+        h = UNEXPLAINED_STEADY_SHARE
+        log_none = self.log_prior_none + float(
+            np.logaddexp(
+                math.log1p(-h) + self._log_bb(k, n, UNEXPLAINED_RATE_BEFORE),
+                math.log(h) + self._log_bb(k, n, UNEXPLAINED_RATE_AFTER),
+            )
+        )
+        # onsets after this record are not yet a change: their mass is the "none" hypothesis's
+        changed = special.logsumexp(log_u[after]) if after.any() else -np.inf
+        later = special.logsumexp(log_u[~after]) if (~after).any() else -np.inf
+        rest = float(np.logaddexp(log_none, later))
+        return float(math.exp(changed - np.logaddexp(changed, rest))) if np.isfinite(changed) else 0.0
+
+
+def reading_scales(sigma: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The nodes s_k and weights w_k of Eq. 116 (ln s ~ N(0, σ²), Gauss–Hermite); one node s = 1 when σ = 0."""
+    sigma = READING_SCALE_SIGMA if sigma is None else sigma
+    if sigma <= 0.0:
+        return np.ones(1), np.ones(1)
+    x, w = np.polynomial.hermite_e.hermegauss(READING_SCALE_NODES)
+    return np.exp(sigma * x), w / w.sum()
+
+
+def _true_mass(read_mass: np.ndarray, scales: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Mass on DEGREE_GRID of the read degree, as mass of the true degree d = d_read / s (Eq. 116)."""
+    if scales.size == 1 and scales[0] == 1.0:
+        return read_mass
+    n = DEGREE_GRID.size
+    at = np.clip(np.rint(np.arange(n)[None, :] / scales[:, None]), 0, n - 1).astype(np.intp)
+    return np.bincount(at.ravel(), weights=(weights[:, None] * read_mass[None, :]).ravel(), minlength=n)
+
+
+def _tail_at(read_mass: np.ndarray, x: float, scales: np.ndarray, weights: np.ndarray, per_step: float) -> float:
+    """Σ_k w_k P(d_read ≥ s_k x) of Eq. 116 on unnormalised ``read_mass`` over DEGREE_GRID."""
+    tail = np.cumsum(read_mass[::-1])[::-1]
+    at = np.ceil(scales * x * per_step - 1e-9).astype(np.intp)
+    inside = at < tail.size
+    return float(np.sum(weights[inside] * tail[np.maximum(at[inside], 0)]))
 
 
 def _hdi(grid: np.ndarray, mass: np.ndarray, probability: float) -> tuple[float, float]:
@@ -228,26 +369,40 @@ def fuse(
     T0, R = np.meshgrid(onsets, rates, indexing="ij")  # (onsets, rates)
     log_path = np.full(T0.shape, log_prior_path)
     log_h = log_prior_h
+    channel = _UnexplainedChannel(onsets, start, step)
+    p_unexplained = 0.0
+    scales, scale_w = reading_scales()
     state = "normal"
     since: float | None = None
     history: list[dict[str, Any]] = []
-    thresholds = (("alarm", alarm_percent), ("watch", watch_percent))
     per_step = 1.0 / (DEGREE_GRID[1] - DEGREE_GRID[0])
     dt_days = (T0 / DAY_S) * R  # r t₀ [%]: d(t) = r t/DAY_S − r t₀/DAY_S
     every = max(1, math.ceil(len(records) / PATH_POINTS))
     path: list[tuple[float, float, float, float]] = []
     for i, e in enumerate(records):
         # each path's degree at the record, as an index into the record's ℓ̃ on DEGREE_GRID
-        table = record_log_likelihood(e, DEGREE_GRID)
+        table, margin = record_terms(e, DEGREE_GRID)
         idx = np.clip(np.rint((R * (e.at_s / DAY_S) - dt_days) * per_step), 0, DEGREE_GRID.size - 1).astype(np.intp)
         log_h = log_h + RECORD_WEIGHT * table[0]
         log_path += RECORD_WEIGHT * table[idx]
-        exceed = _exceedance_at(log_h, log_path, idx, thresholds, per_step)
+        p_unexplained = channel.add(e.at_s, margin >= UNEXPLAINED_MARGIN)
+        top = max(float(log_path.max()), log_h)
+        read_mass = np.bincount(idx.ravel(), weights=np.exp(log_path - top).ravel(), minlength=DEGREE_GRID.size)
+        read_mass[0] += math.exp(log_h - top)
+        total = float(read_mass.sum())
+        exceed = {
+            "alarm": _tail_at(read_mass, alarm_percent, scales, scale_w, per_step) / total,
+            "watch": _tail_at(read_mass, watch_percent, scales, scale_w, per_step) / total,
+            "unexplained_change": p_unexplained,
+        }
         if i % every == 0 or i == len(records) - 1:
-            path.append((e.at_s, *_degree_summary(log_h, log_path, idx)))
+            path.append((e.at_s, *_degree_summary(_true_mass(read_mass, scales, scale_w))))
         new = _next_state(state, exceed)
         if new != state:
-            history.append({"at": _iso(e.at_s), "from": state, "to": new, "diagnosis_id": e.diagnosis_id})
+            reason = "degree" if new != "watch" or exceed["watch"] >= ENTER_PROBABILITY else "unexplained"
+            history.append(
+                {"at": _iso(e.at_s), "from": state, "to": new, "diagnosis_id": e.diagnosis_id, "reason": reason}
+            )
             if state == "normal":
                 since = e.at_s
             state = new
@@ -256,23 +411,28 @@ def fuse(
     norm = float(np.logaddexp(log_h, special.logsumexp(log_path)))
     w_path = np.exp(log_path - norm)
     w_h = math.exp(log_h - norm)
-    post = np.zeros(DEGREE_GRID.size)
-    idx = np.clip(np.rint(degree_now / (DEGREE_GRID[1] - DEGREE_GRID[0])).astype(int), 0, DEGREE_GRID.size - 1)
-    np.add.at(post, idx.ravel(), w_path.ravel())
-    post[0] += w_h
-    post /= post.sum()
+    read = np.zeros(DEGREE_GRID.size)
+    idx = np.clip(np.rint(degree_now * per_step).astype(int), 0, DEGREE_GRID.size - 1)
+    np.add.at(read, idx.ravel(), w_path.ravel())
+    read[0] += w_h
+    exceed_now = {
+        "watch": _tail_at(read, watch_percent, scales, scale_w, per_step),
+        "alarm": _tail_at(read, alarm_percent, scales, scale_w, per_step),
+    }
+    post = _true_mass(read, scales, scale_w)
+    post = post / post.sum()
     cdf = np.cumsum(post)
     median = float(DEGREE_GRID[min(int(np.searchsorted(cdf, 0.5)), DEGREE_GRID.size - 1)])
     interval = _hdi(DEGREE_GRID, post, INTERVAL_PROBABILITY)
     loose = degree_now > 0
     p_loose = float(w_path[loose].sum())
-    exceed_now = {name: float(post[DEGREE_GRID >= thr - 1e-9].sum()) for name, thr in thresholds}
     out = Condition(
         state=state,
         degree_percent=median,
         interval_percent=interval,
         looseness_probability=p_loose,
-        exceedance={"watch": exceed_now["watch"], "alarm": exceed_now["alarm"]},
+        unexplained_change_probability=p_unexplained,
+        exceedance=exceed_now,
         since=since if state != "normal" else None,
         records=len(records),
         first_at=t_first,
@@ -284,47 +444,40 @@ def fuse(
     )
     if p_loose >= 0.5:
         wl = w_path[loose]
-        growth = R[loose] * 30.0
-        q = _quantiles(growth, wl, (0.05, 0.5, 0.95))
+        # over the reading scales (Eq. 116): the true growth is r / s, and the true degree reaches the alarm when
+        # the read one reaches s × alarm, at t₀ + s alarm / r
+        read_alarm = alarm_percent * scales[None, :]
+        wk = (wl[:, None] * scale_w[None, :]).ravel()
+        growth = (R[loose][:, None] * 30.0 / scales[None, :]).ravel()
+        q = _quantiles(growth, wk, (0.05, 0.5, 0.95))
         out.growth_percent_per_30d = q[1]
         out.growth_interval_percent_per_30d = (q[0], q[2])
         out.onset_at = _quantiles(T0[loose], wl, (0.5,))[0]
-        below = loose & (degree_now < alarm_percent)
-        if exceed_now["alarm"] < 0.5 and w_path[below].sum() > 0:
-            t_alarm = T0[below] + alarm_percent / R[below] * DAY_S
-            qa = _quantiles(t_alarm, w_path[below], (0.05, 0.5, 0.95))
+        below = (degree_now[loose][:, None] < read_alarm).ravel()
+        if exceed_now["alarm"] < 0.5 and wk[below].sum() > 0:
+            t_alarm = (T0[loose][:, None] + read_alarm / R[loose][:, None] * DAY_S).ravel()
+            qa = _quantiles(t_alarm[below], wk[below], (0.05, 0.5, 0.95))
             out.projected_alarm_at = qa[1]
             out.projected_alarm_interval = (qa[0], qa[2])
     out.quality = evidence_quality(records, now)
     return out
 
 
-def _degree_summary(log_h: float, log_path: np.ndarray, idx: np.ndarray) -> tuple[float, float, float]:
-    """The degree's median and 90 % interval after a record (``idx``: each path's degree on DEGREE_GRID)."""
-    top = max(float(log_path.max()), log_h)
-    mass = np.bincount(idx.ravel(), weights=np.exp(log_path - top).ravel(), minlength=DEGREE_GRID.size)
-    mass[0] += math.exp(log_h - top)
+def _degree_summary(mass: np.ndarray) -> tuple[float, float, float]:
+    """The degree's median and 90 % interval from unnormalised ``mass`` on DEGREE_GRID."""
     cdf = np.cumsum(mass) / mass.sum()
     median = float(DEGREE_GRID[min(int(np.searchsorted(cdf, 0.5)), DEGREE_GRID.size - 1)])
     lo, hi = _hdi(DEGREE_GRID, mass, INTERVAL_PROBABILITY)
     return median, lo, hi
 
 
-def _exceedance_at(
-    log_h: float, log_path: np.ndarray, idx: np.ndarray, thresholds: Sequence[tuple[str, float]], per_step: float
-) -> dict[str, float]:
-    """P(d(t_i) ≥ threshold) for each threshold after record i (``idx``: each path's degree on DEGREE_GRID)."""
-    top = max(float(log_path.max()), log_h)
-    w = np.exp(log_path - top)
-    total = float(w.sum()) + math.exp(log_h - top)
-    return {name: float(w[idx >= round(thr * per_step)].sum()) / total for name, thr in thresholds}
-
-
 def _next_state(state: str, exceed: dict[str, float]) -> str:
-    """Eq. 114: enter a state at ENTER_PROBABILITY of its threshold, leave it below LEAVE_PROBABILITY."""
+    """Eq. 114: enter a state at ENTER_PROBABILITY of its threshold, leave it below LEAVE_PROBABILITY; for watch an
+    unexplained change (Eq. 115) counts with the degree at or above the watch threshold."""
     if exceed["alarm"] >= ENTER_PROBABILITY or (state == "alarm" and exceed["alarm"] >= LEAVE_PROBABILITY):
         return "alarm"
-    if exceed["watch"] >= ENTER_PROBABILITY or (state in ("watch", "alarm") and exceed["watch"] >= LEAVE_PROBABILITY):
+    concern = exceed["watch"] + (1.0 - exceed["watch"]) * exceed.get("unexplained_change", 0.0)
+    if concern >= ENTER_PROBABILITY or (state in ("watch", "alarm") and concern >= LEAVE_PROBABILITY):
         return "watch"
     return "normal"
 

@@ -18,6 +18,13 @@ DAY = 86400.0
 SPREAD = 12.0
 
 
+@pytest.fixture(autouse=True)
+def exact_reading(monkeypatch):
+    """The records here read the true degree on average, each turbine alike: the reading of Eq. 116 that matches
+    them is the exact one (σ_s = 0). The tests of the reading scale set their own."""
+    monkeypatch.setattr(c, "READING_SCALE_SIGMA", 0.0)
+
+
 def _evidence(t_days: float, true: float, rng: np.random.Generator, i: int, spread: float = SPREAD) -> c.Evidence:
     centre = true + rng.normal(0.0, spread)
     return c.Evidence(
@@ -167,3 +174,66 @@ def test_the_fused_band_over_time_ends_at_the_condition_and_rises_with_the_fit()
     assert all(p["interval_percent"][0] <= p["degree_percent"] <= p["interval_percent"][1] for p in path)
     healthy = c.fuse(_stream(90.0, _path(1e9, 0.0), 32)).as_dict()["path"]
     assert {p["degree_percent"] for p in healthy} == {0.0}
+
+
+def _unexplained(t_days: float, i: int) -> c.Evidence:
+    """A record no modelled cause describes: its broad-model evidence 30 above every degree's (the literature
+    world's clearance impacts against our change families read so, docs/notes/fleet-validation-2026-12-24.md)."""
+    return c.Evidence(t_days * DAY, f"u{i:05d}", GRID, -0.5 * (GRID / SPREAD) ** 2, 30.0)
+
+
+def test_a_sustained_unexplained_change_is_watch_but_never_alarm():
+    """Thirty healthy days, then every record unexplained: watch within a day of the change (Eq. 115), for the
+    unexplained change and not for a degree; never alarm (an alarm needs a degree); the degree stays at 0."""
+    healthy = _stream(30.0, _path(1e9, 0.0), 21)
+    changed = [_unexplained(t, i) for i, t in enumerate(np.arange(30.0, 60.0, 1.0 / 8))]
+    cond = c.fuse([*healthy, *changed])
+    watch = _first(cond, "watch")
+    assert watch is not None and 30.0 <= watch <= 31.0
+    assert cond.state == "watch" and _first(cond, "alarm") is None
+    assert cond.history[0]["reason"] == "unexplained"
+    assert cond.unexplained_change_probability > 0.99
+    assert cond.degree_percent == 0.0 and cond.exceedance["watch"] < 0.01
+
+
+def test_scattered_unexplained_records_are_not_a_change():
+    """A healthy year in which one record in twenty, scattered, is unexplained (a gust, a passing artefact):
+    normal throughout, and P(unexplained change) low."""
+    records = _stream(365.0, _path(1e9, 0.0), 22)
+    rng = np.random.default_rng(22)
+    odd = sorted(rng.choice(len(records), len(records) // 20, replace=False))
+    for j in odd:
+        records[j] = _unexplained(records[j].at_s / DAY, int(j))
+    cond = c.fuse(records)
+    assert cond.state == "normal" and cond.history == []
+    assert cond.unexplained_change_probability < 0.1
+
+
+@pytest.mark.parametrize("seed", [23, 24, 25])
+def test_a_turbine_that_reads_its_degree_low_is_covered_by_its_reading_scale(monkeypatch, seed):
+    """A turbine whose every record reads 0.75 of its true degree (its own model error, shared by its records):
+    with the reading scale's σ = 0 (records weighed as exact readings) the 90 % interval at a true 40 % misses the
+    truth; with σ = 0.25 (Eq. 116) it covers it. ln s is centred on 0, so the median stays where the records put
+    it: only the interval and the growth's interval widen, and the state is the records' own."""
+    onset, rate = 20.0, 1.0
+    rng = np.random.default_rng(seed)
+    ts = np.arange(0.0, onset + 40.0, 1.0 / 8)
+    records = [_evidence(t, 0.75 * _path(onset, rate)(t), rng, i) for i, t in enumerate(ts)]
+    monkeypatch.setattr(c, "READING_SCALE_SIGMA", 0.0)
+    exact = c.fuse(records)
+    monkeypatch.setattr(c, "READING_SCALE_SIGMA", 0.25)
+    scaled = c.fuse(records)
+    assert not exact.interval_percent[0] <= 40.0 <= exact.interval_percent[1]
+    assert scaled.interval_percent[0] <= 40.0 <= scaled.interval_percent[1]
+    assert scaled.degree_percent == exact.degree_percent
+    width = lambda lo_hi: lo_hi[1] - lo_hi[0]  # noqa: E731
+    assert width(scaled.interval_percent) > width(exact.interval_percent) + 10.0
+    assert width(scaled.growth_interval_percent_per_30d) > width(exact.growth_interval_percent_per_30d)
+    assert scaled.state == exact.state == "watch"
+
+
+def test_the_reading_scale_leaves_a_healthy_turbine_healthy(monkeypatch):
+    """σ = 0.25 changes nothing of a healthy year's verdict: a degree of 0 scales to 0."""
+    monkeypatch.setattr(c, "READING_SCALE_SIGMA", 0.25)
+    cond = c.fuse(_stream(365.0, _path(1e9, 0.0), 1))
+    assert cond.state == "normal" and cond.history == [] and cond.degree_percent == 0.0

@@ -44,6 +44,9 @@ export function conditionSection(c) {
     ["state", c.state],
     ["degree now", `${percent(c.degree_percent)} (90 %: ${interval(c.interval_percent)})`],
     ["P(looseness)", num(c.looseness_probability, 3)],
+    ["P(unexplained change)", c.unexplained_change_probability !== null && c.unexplained_change_probability !== undefined
+      ? `${num(c.unexplained_change_probability, 3)}${c.unexplained_change_probability >= 0.5
+        ? ": the records changed in a way no modelled cause describes; inspect" : ""}` : "—"],
     ["since", c.since ? utc(c.since) : "—"],
     ["growth", c.growth_percent_per_30d !== null && c.growth_percent_per_30d !== undefined
       ? `${num(c.growth_percent_per_30d, 2)} % per 30 days (90 %: ${interval(c.growth_interval_percent_per_30d)})` : "—"],
