@@ -637,20 +637,27 @@ def main(argv: list[str] | None = None) -> int:
         "",
         (__doc__ or "").split("\n\n", 1)[1].strip(),
         "",
-        f"The split: **{args.split}** (benchmarks/seeds.py). No constant, rule or tolerance of the estimator moved "
-        "because of a figure of this script, on either split: the condition's (docs/model.md § 8.5: the onset "
-        "rate, the growth-rate range and its 96 values, the half-day onset grid, the unexplained share, the record "
-        "weight 1, the state rule's 0.5 and 0.1) were chosen before it was first run, on the synthetic records of "
-        "tests/diagnosis/test_condition.py (the growth grid went from 48 to 96 values and the onset step from a "
-        "quarter to half a day there, for those tests' interval and run time); the learned baseline's 8 records "
-        "per class was chosen a priori (docs/api.md § Condition); the change's floor of a tenth of its spread "
-        "(CHANGE_FLOOR) on a record identical to its baseline's (tests/diagnosis/test_baseline.py). One run on "
-        "the tuning split (24 turbines a world) came before the held-out run and changed nothing of the estimator; "
-        "it found three faults of this script (a record without a finite likelihood, a refused record, a report "
-        "key), mended before the held-out run.",
+        f"The split: **{args.split}** (benchmarks/seeds.py). How the condition's constants were set "
+        "(docs/model.md § 8.5), and on what:",
         "",
-        "What these figures say and why, and what would move them: docs/notes/fleet-validation-2026-12-24.md "
-        "(a study note of the first held-out run).",
+        "- Eqs. 111–114 (the onset rate, the growth-rate range and its 96 values, the half-day onset grid, the "
+        "unexplained share, the record weight 1, the state rule's 0.5 and 0.1): chosen before this script first "
+        "ran, on the synthetic records of tests/diagnosis/test_condition.py. The learned baseline's 8 records per "
+        "class was chosen a priori; the change's floor (CHANGE_FLOOR) on a record identical to its baseline's.",
+        "- Eqs. 115 and 116 (2026-12-25): set on the **tuning** split's pools (seeds TUNING, 100 turbines a "
+        "world, kept with `--pools` and judged again with `--from-pools`): the unexplained margin b = 10 nats and "
+        "the Beta rates before and after a change measured by `python -m benchmarks.condition_constants`; the "
+        "steady share h the share of healthy turbines whose rate is ≥ 0.5 there; the reading scale's σ_s = 0.12 "
+        "chosen by the fused degree's interval coverage among 0.26 (100 % at 30 and 50 %) and 0.12 (85 %, 83 %). "
+        "A reading curve μ(d) (the change estimator's mean bias by degree) was tried there too and not adopted: "
+        "it took watch within 7 days of 20 % from 94 % to 50 %. docs/notes/fleet-validation-2026-12-25.md has "
+        "the tuning split's tables.",
+        "- The first held-out report (2026-12-24) was on the seeds HELD_OUT, looked at before Eqs. 115 and 116 "
+        "were set; the split **fleet-held-out** (FLEET_HELD_OUT) was drawn afresh for the report after them, and "
+        "no constant was set on it.",
+        "",
+        "What the figures of the first held-out run said and why: docs/notes/fleet-validation-2026-12-24.md; "
+        "of this one: docs/notes/fleet-validation-2026-12-25.md.",
         "",
         "What is not simulated: records over the power curve (every record is at rated power, one operating "
         "class and one learned baseline per turbine), slow benign drift of the lines (season, temperature), and "

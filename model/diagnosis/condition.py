@@ -379,16 +379,30 @@ def fuse(
     dt_days = (T0 / DAY_S) * R  # r t₀ [%]: d(t) = r t/DAY_S − r t₀/DAY_S
     every = max(1, math.ceil(len(records) / PATH_POINTS))
     path: list[tuple[float, float, float, float]] = []
+    # The paths whose onset is still ahead of a record read it at degree 0, as the healthy path does: they are not
+    # kept one by one but as their common value log π + (log_h − log π_H), and are written into log_path as the
+    # records pass their onset (records are in time order). The same sums, in half the work over a history.
+    active = 0
     for i, e in enumerate(records):
         # each path's degree at the record, as an index into the record's ℓ̃ on DEGREE_GRID
         table, margin = record_terms(e, DEGREE_GRID)
-        idx = np.clip(np.rint((R * (e.at_s / DAY_S) - dt_days) * per_step), 0, DEGREE_GRID.size - 1).astype(np.intp)
+        reached = int(np.searchsorted(onsets, e.at_s, side="right"))
+        if reached > active:
+            log_path[active:reached] = log_prior_path + (log_h - log_prior_h)
+            active = reached
+        idx = np.clip(
+            np.rint((R[:active] * (e.at_s / DAY_S) - dt_days[:active]) * per_step), 0, DEGREE_GRID.size - 1
+        ).astype(np.intp)
         log_h = log_h + RECORD_WEIGHT * table[0]
-        log_path += RECORD_WEIGHT * table[idx]
+        log_path[:active] += RECORD_WEIGHT * table[idx]
+        ahead = log_prior_path + (log_h - log_prior_h)  # each path not yet begun
+        n_ahead = (onsets.size - active) * rates.size
         p_unexplained = channel.add(e.at_s, margin >= UNEXPLAINED_MARGIN)
-        top = max(float(log_path.max()), log_h)
-        read_mass = np.bincount(idx.ravel(), weights=np.exp(log_path - top).ravel(), minlength=DEGREE_GRID.size)
-        read_mass[0] += math.exp(log_h - top)
+        top = max(float(log_path[:active].max()) if active else -math.inf, log_h, ahead if n_ahead else -math.inf)
+        read_mass = np.bincount(
+            idx.ravel(), weights=np.exp(log_path[:active] - top).ravel(), minlength=DEGREE_GRID.size
+        )
+        read_mass[0] += math.exp(log_h - top) + n_ahead * math.exp(ahead - top)
         total = float(read_mass.sum())
         exceed = {
             "alarm": _tail_at(read_mass, alarm_percent, scales, scale_w, per_step) / total,
@@ -406,6 +420,7 @@ def fuse(
             if state == "normal":
                 since = e.at_s
             state = new
+    log_path[active:] = log_prior_path + (log_h - log_prior_h)
     # the degree now, its posterior and what follows from the paths
     degree_now = np.minimum(np.maximum(R * (now - T0) / DAY_S, 0.0), 100.0)
     norm = float(np.logaddexp(log_h, special.logsumexp(log_path)))
