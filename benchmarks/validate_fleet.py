@@ -1,6 +1,6 @@
 """Fleet validation of the asset's condition (issue #24; writes docs/validation-fleet.md).
 
-``python -m benchmarks.validate_fleet [--split held-out] [--world both] [--turbines 100] [--per-day 4]``
+``python -m benchmarks.validate_fleet [--split fleet-held-out] [--world both] [--turbines 100] [--per-day 4]``
 
 A simulated fleet on both worlds of the field validation (``benchmarks.validate_field``: the perturbed
 simulator world and the literature world, written independently), each turbine with its own constants,
@@ -572,7 +572,13 @@ def jobs_for(world: str, split: str, turbines: int, days: float, per_day: int, c
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--split", choices=sorted(SPLITS), default="held-out")
+    parser.add_argument(
+        "--split",
+        choices=sorted(SPLITS),
+        default="fleet-held-out",
+        help="the seeds (benchmarks/seeds.py): fleet-held-out for the report (held-out is spent for this study), "
+        "tuning to set constants on",
+    )
     parser.add_argument("--world", choices=("both", *vf.WORLDS), default="both")
     parser.add_argument("--turbines", type=int, default=100)
     parser.add_argument("--days", type=float, default=365.0)
