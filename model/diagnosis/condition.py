@@ -251,50 +251,67 @@ def record_terms(e: Evidence, degrees: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 class _UnexplainedChannel:
-    """Eq. 115 over the onset grid: the Beta–Bernoulli change point of a turbine's rate of unexplained records."""
+    """Eq. 115 over the onset grid: the Beta–Bernoulli change point of a turbine's rate of unexplained records.
+
+    Each marginal is kept as its running log, one record's predictive probability at a time:
+    BB(c₁…c_n c; α, β) = BB(c₁…c_n; α, β) × ((α + k) or (β + n − k)) / (α + β + n)."""
 
     def __init__(self, onsets: np.ndarray, start: float, step_days: float) -> None:
         self.onsets = onsets
         p_point = 1.0 - math.exp(-UNEXPLAINED_ONSET_RATE_PER_YEAR * step_days / 365.25)
         allowed = onsets >= start + UNEXPLAINED_BEFORE_DAYS * DAY_S
         self.log_prior = np.where(allowed, math.log(p_point), -np.inf)
-        self.log_prior_none = math.log(max(1.0 - p_point * int(allowed.sum()), 1e-12))
+        h = UNEXPLAINED_STEADY_SHARE
+        log_none = math.log(max(1.0 - p_point * int(allowed.sum()), 1e-12))
+        self.log_none = np.array([log_none + math.log1p(-h), log_none + math.log(h)])  # before's rate, after's
         self.n_before = np.zeros(onsets.size)
         self.k_before = np.zeros(onsets.size)
         self.n_after = np.zeros(onsets.size)
         self.k_after = np.zeros(onsets.size)
+        self.log_bb = np.zeros(onsets.size)  # log BB(before) + log BB(after), by onset
+        self.n = self.k = 0.0
 
     @staticmethod
-    def _log_bb(k: np.ndarray, n: np.ndarray, ab: tuple[float, float]) -> np.ndarray:
+    def _log_predictive(k: np.ndarray, n: np.ndarray, ab: tuple[float, float], c: float) -> np.ndarray:
         a, b = ab
-        return special.betaln(a + k, b + n - k) - special.betaln(a, b)
+        return np.log((a + k if c else b + n - k) / (a + b + n))
 
     def add(self, at_s: float, unexplained: bool) -> float:
         """Count record (time [s], c_i) and return P(an unexplained change by now)."""
         after = self.onsets <= at_s
         c = 1.0 if unexplained else 0.0
+        before_rate, after_rate = UNEXPLAINED_RATE_BEFORE, UNEXPLAINED_RATE_AFTER
+        self.log_bb += np.where(
+            after,
+            self._log_predictive(self.k_after, self.n_after, after_rate, c),
+            self._log_predictive(self.k_before, self.n_before, before_rate, c),
+        )
         self.n_after[after] += 1.0
         self.k_after[after] += c
         self.n_before[~after] += 1.0
         self.k_before[~after] += c
-        log_u = (
-            self.log_prior
-            + self._log_bb(self.k_before, self.n_before, UNEXPLAINED_RATE_BEFORE)
-            + self._log_bb(self.k_after, self.n_after, UNEXPLAINED_RATE_AFTER)
+        k, n = np.array([self.k]), np.array([self.n])
+        self.log_none += np.array(
+            [self._log_predictive(k, n, before_rate, c)[0], self._log_predictive(k, n, after_rate, c)[0]]
         )
-        n, k = np.array(self.n_before[0] + self.n_after[0]), np.array(self.k_before[0] + self.k_after[0])
-        h = UNEXPLAINED_STEADY_SHARE
-        log_none = self.log_prior_none + float(
-            np.logaddexp(
-                math.log1p(-h) + self._log_bb(k, n, UNEXPLAINED_RATE_BEFORE),
-                math.log(h) + self._log_bb(k, n, UNEXPLAINED_RATE_AFTER),
-            )
-        )
+        self.n, self.k = self.n + 1.0, self.k + c
+        log_u = self.log_prior + self.log_bb
         # onsets after this record are not yet a change: their mass is the "none" hypothesis's
-        changed = special.logsumexp(log_u[after]) if after.any() else -np.inf
-        later = special.logsumexp(log_u[~after]) if (~after).any() else -np.inf
-        rest = float(np.logaddexp(log_none, later))
-        return float(math.exp(changed - np.logaddexp(changed, rest))) if np.isfinite(changed) else 0.0
+        changed = _logsumexp(log_u[after])
+        if not math.isfinite(changed):
+            return 0.0
+        rest = _logsumexp(np.concatenate((self.log_none, log_u[~after])))
+        return 1.0 / (1.0 + math.exp(rest - changed))
+
+
+def _logsumexp(x: np.ndarray) -> float:
+    """log Σ e^x of a 1-D array (−inf when empty or all −inf), without scipy's per-call overhead."""
+    if x.size == 0:
+        return -math.inf
+    top = float(x.max())
+    if not math.isfinite(top):
+        return top
+    return top + math.log(float(np.exp(x - top).sum()))
 
 
 def reading_scales(sigma: float | None = None) -> tuple[np.ndarray, np.ndarray]:
