@@ -430,7 +430,9 @@ def fuse(
             path.append((e.at_s, *_degree_summary(_true_mass(read_mass, scales, scale_w))))
         new = _next_state(state, exceed)
         if new != state:
-            reason = "degree" if new != "watch" or exceed["watch"] >= ENTER_PROBABILITY else "unexplained"
+            # watch entered from normal on the unexplained change, where the degree alone would not have done it
+            alone = state == "normal" and new == "watch" and exceed["watch"] < ENTER_PROBABILITY
+            reason = "unexplained" if alone else "degree"
             history.append(
                 {"at": _iso(e.at_s), "from": state, "to": new, "diagnosis_id": e.diagnosis_id, "reason": reason}
             )

@@ -80,6 +80,7 @@ def test_a_growing_fit_is_watch_by_20_and_alarm_by_50_within_a_week(rate):
     assert watch is not None and onset < watch <= onset + 20.0 / rate + 7.0
     assert alarm is not None and onset < alarm <= onset + 50.0 / rate + 7.0
     assert cond.state == "alarm"
+    assert {h["reason"] for h in cond.history} == {"degree"}  # the degree raised it, not the second channel
 
 
 def test_the_degree_its_interval_growth_and_projection_follow_the_path():
