@@ -222,12 +222,6 @@ def _sorted_unique(evidence: Sequence[Evidence]) -> list[Evidence]:
     return sorted(seen.values(), key=lambda e: (e.at_s, e.diagnosis_id))
 
 
-def record_log_likelihood(e: Evidence, degrees: np.ndarray) -> np.ndarray:
-    """ℓ̃_i of Eq. 113 at ``degrees`` [%]: the record's likelihood interpolated linearly in log (held beyond its
-    grid's top), mixed with the unexplained share, less its maximum (only differences between paths count)."""
-    return record_terms(e, degrees)[0]
-
-
 def record_terms(e: Evidence, degrees: np.ndarray) -> tuple[np.ndarray, float]:
     """ℓ̃_i at ``degrees`` [%] (Eq. 113), less its maximum, and the margin u_i − max_d ℓ_i(d) by which the broad
     model beats every modelled cause [nats] (Eq. 115; −inf without a broad model)."""
@@ -257,7 +251,6 @@ class _UnexplainedChannel:
     BB(c₁…c_n c; α, β) = BB(c₁…c_n; α, β) × ((α + k) or (β + n − k)) / (α + β + n)."""
 
     def __init__(self, onsets: np.ndarray, start: float, step_days: float) -> None:
-        self.onsets = onsets
         p_point = 1.0 - math.exp(-UNEXPLAINED_ONSET_RATE_PER_YEAR * step_days / 365.25)
         allowed = onsets >= start + UNEXPLAINED_BEFORE_DAYS * DAY_S
         self.log_prior = np.where(allowed, math.log(p_point), -np.inf)
@@ -276,31 +269,31 @@ class _UnexplainedChannel:
         a, b = ab
         return np.log((a + k if c else b + n - k) / (a + b + n))
 
-    def add(self, at_s: float, unexplained: bool) -> float:
-        """Count record (time [s], c_i) and return P(an unexplained change by now)."""
-        after = self.onsets <= at_s
+    def add(self, reached: int, unexplained: bool) -> float:
+        """Count a record whose time has passed the first ``reached`` onsets (c_i: ``unexplained``) and return
+        P(an unexplained change by now)."""
         c = 1.0 if unexplained else 0.0
-        before_rate, after_rate = UNEXPLAINED_RATE_BEFORE, UNEXPLAINED_RATE_AFTER
-        self.log_bb += np.where(
-            after,
-            self._log_predictive(self.k_after, self.n_after, after_rate, c),
-            self._log_predictive(self.k_before, self.n_before, before_rate, c),
-        )
-        self.n_after[after] += 1.0
-        self.k_after[after] += c
-        self.n_before[~after] += 1.0
-        self.k_before[~after] += c
+        a, b = slice(None, reached), slice(reached, None)  # onsets passed (the record is after them), and ahead
+        self.log_bb[a] += self._log_predictive(self.k_after[a], self.n_after[a], UNEXPLAINED_RATE_AFTER, c)
+        self.log_bb[b] += self._log_predictive(self.k_before[b], self.n_before[b], UNEXPLAINED_RATE_BEFORE, c)
+        self.n_after[a] += 1.0
+        self.k_after[a] += c
+        self.n_before[b] += 1.0
+        self.k_before[b] += c
         k, n = np.array([self.k]), np.array([self.n])
         self.log_none += np.array(
-            [self._log_predictive(k, n, before_rate, c)[0], self._log_predictive(k, n, after_rate, c)[0]]
+            [
+                self._log_predictive(k, n, UNEXPLAINED_RATE_BEFORE, c)[0],
+                self._log_predictive(k, n, UNEXPLAINED_RATE_AFTER, c)[0],
+            ]
         )
         self.n, self.k = self.n + 1.0, self.k + c
         log_u = self.log_prior + self.log_bb
         # onsets after this record are not yet a change: their mass is the "none" hypothesis's
-        changed = _logsumexp(log_u[after])
+        changed = _logsumexp(log_u[a])
         if not math.isfinite(changed):
             return 0.0
-        rest = _logsumexp(np.concatenate((self.log_none, log_u[~after])))
+        rest = _logsumexp(np.concatenate((self.log_none, log_u[b])))
         return 1.0 / (1.0 + math.exp(rest - changed))
 
 
@@ -387,7 +380,6 @@ def fuse(
     log_path = np.full(T0.shape, log_prior_path)
     log_h = log_prior_h
     channel = _UnexplainedChannel(onsets, start, step)
-    p_unexplained = 0.0
     scales, scale_w = reading_scales()
     state = "normal"
     since: float | None = None
@@ -414,7 +406,7 @@ def fuse(
         log_path[:active] += RECORD_WEIGHT * table[idx]
         ahead = log_prior_path + (log_h - log_prior_h)  # each path not yet begun
         n_ahead = (onsets.size - active) * rates.size
-        p_unexplained = channel.add(e.at_s, margin >= UNEXPLAINED_MARGIN)
+        p_unexplained = channel.add(reached, margin >= UNEXPLAINED_MARGIN)
         top = max(float(log_path[:active].max()) if active else -math.inf, log_h, ahead if n_ahead else -math.inf)
         read_mass = np.bincount(
             idx.ravel(), weights=np.exp(log_path[:active] - top).ravel(), minlength=DEGREE_GRID.size
