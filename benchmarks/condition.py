@@ -1,12 +1,20 @@
-"""Benchmark of the asset's condition: how long fusing an asset's history takes, and how long the service's
-recompute (reading its evidence rows and fusing them) takes, by the length of the history.
+"""Benchmark of the asset's condition: how long fusing an asset's history takes, and what the service pays per
+record, by the length of the history.
 
-    python -m benchmarks.condition [--repeat 3]
+    python -m benchmarks.condition [--repeat 3] [--sizes 100 730 …]
 
-The condition is recomputed from all of an asset's evidence in the transaction that finishes one of its
-diagnoses (app/persistence/conditions.py), so its cost grows with the history; this measures by how much. The
-records are synthetic readings of change (tests/diagnosis/test_condition.py's), 8 a day, a loose fit growing
-from day 30; the service path writes them as evidence rows in a SQLite database first.
+The condition is kept in the transaction that finishes each of an asset's diagnoses
+(app/persistence/conditions.py). Measured, for a history of n records (synthetic readings of change,
+tests/diagnosis/test_condition.py's, 8 a day, a loose fit growing from day 30), the service's evidence rows in a
+SQLite database:
+
+- *fuse*: the condition fused from the n records in memory (model/diagnosis/condition.py), from nothing;
+- *recompute*: the service's compute() from the evidence rows with no kept filter (reading them and fusing);
+- *step*: the service's compute() for record n + 1 with the asset's filter kept after record n (reading the
+  kept filter, checking it, reading the new row and stepping the filter once), and *step, 15 behind*: with the
+  filter kept 15 records back, the most it lags (``KEEP_EVERY_RECORDS``); and the kept filter's size.
+
+A tree without kept filters (before 2026-12-25) has no step: its cost per record is its recompute.
 """
 
 from __future__ import annotations
@@ -18,6 +26,8 @@ import tempfile
 import time
 
 import numpy as np
+
+EPOCH_S = 1.7e9
 
 
 def _evidence(n: int) -> list:
@@ -42,17 +52,28 @@ def main() -> int:
     from benchmarks.machine import cpu_model
     from model.diagnosis import condition as c
 
+    stepping = hasattr(c, "PathFilter")
     print(
         f"# condition benchmark, {dt.datetime.now(dt.UTC):%Y-%m-%d %H:%M} UTC, {cpu_model()}, "
         f"Python {platform.python_version()}"
     )
-    print("| records (8 a day) | history [days] | fuse [s] | service recompute (SQLite) [s] |")
-    print("|---|---|---|---|")
+    print(
+        "| records (8 a day) | history [days] | fuse [s] | recompute [s] | step [ms] | step, 15 behind [ms] |", end=""
+    )
+    print(" kept [MB] |")
+    print("|---|---|---|---|---|---|---|")
     for n in args.sizes:
-        ev = _evidence(n)
-        fuse = min(_timed(lambda ev=ev: c.fuse(ev)) for _ in range(args.repeat))
-        service = min(_service(ev) for _ in range(args.repeat))
-        print(f"| {n} | {n / 8:.0f} | {fuse:.2f} | {service:.2f} |", flush=True)
+        ev = _evidence(n + 16)
+        fuse = min(_timed(lambda ev=ev, n=n: c.fuse(ev[:n])) for _ in range(args.repeat))
+        runs = [_service(ev, n, stepping) for _ in range(args.repeat)]
+        recompute = min(r[0] for r in runs)
+        if stepping:
+            step = min(r[1] for r in runs) * 1e3
+            behind = min(r[2] for r in runs) * 1e3
+            cells = f"{step:.1f} | {behind:.1f} | {runs[0][3] / 1e6:.2f}"
+        else:
+            cells = "— | — | —"
+        print(f"| {n} | {n / 8:.0f} | {fuse:.2f} | {recompute:.2f} | {cells} |", flush=True)
     return 0
 
 
@@ -62,61 +83,92 @@ def _timed(fn) -> float:
     return time.perf_counter() - t
 
 
-def _service(evidence: list) -> float:
-    """Write the evidence as rows of one asset under a hand-set baseline, then time compute()."""
+def _row(e) -> dict:
+    return {
+        "diagnosis_id": e.diagnosis_id,
+        "asset_id": "A",
+        "measured_at": dt.datetime.fromtimestamp(e.at_s + EPOCH_S, dt.UTC),
+        "baseline_id": "bl",
+        "operating_class": "s+0p4",
+        "reference": "s+0p4:x",
+        "quality": "good",
+        "degree_step": 0.5,
+        "log_likelihood": [round(float(v), 6) for v in e.log_likelihood],
+        "unexplained_log": -6.0,
+    }
+
+
+def _service(evidence: list, n: int, stepping: bool) -> tuple[float, float, float, int]:
+    """The first ``n`` records as evidence rows of one asset under a hand-set baseline: compute() from nothing;
+    then (``stepping``) record n + 1 after a filter kept at n, and record n + 1 after one kept at n − 15. Returns
+    the three times [s] and the kept filter's size [bytes]."""
+    from sqlalchemy import delete, select
     from sqlalchemy.orm import sessionmaker
 
     from app.persistence import conditions
     from app.persistence.db import BaselineRow, ConditionEvidenceRow, make_engine, migrate
 
-    with tempfile.TemporaryDirectory() as tmp:
-        url = f"sqlite:///{tmp}/bench.db"
-        migrate(url)
-        engine = make_engine(url)
-        sessions = sessionmaker(engine)
-        with sessions() as s:
-            s.add(
-                BaselineRow(
-                    id="bl",
-                    asset_id="A",
-                    created_by="bench",
-                    gearbox_hash="x",
-                    selection={},
-                    classes={},
-                    diagnosis_ids=[],
-                )
-            )
-            s.execute(
-                ConditionEvidenceRow.__table__.insert(),
-                [
-                    {
-                        "diagnosis_id": e.diagnosis_id,
-                        "asset_id": "A",
-                        "measured_at": dt.datetime.fromtimestamp(e.at_s + 1.7e9, dt.UTC),
-                        "baseline_id": "bl",
-                        "operating_class": "s+0p4",
-                        "reference": "s+0p4:x",
-                        "quality": "good",
-                        "degree_step": 0.5,
-                        "log_likelihood": [round(float(v), 6) for v in e.log_likelihood],
-                        "unexplained_log": -6.0,
-                    }
-                    for e in evidence
-                ],
-            )
-            s.commit()
-        # the class's reference and window as the service reads them: patched in, the records being synthetic
-        original = conditions.class_windows
-        conditions.class_windows = lambda session, baseline: {"s+0p4": ("s+0p4:x", float("-inf"))}
-        try:
+    # the class's reference and window as the service reads them: patched in, the records being synthetic
+    original = conditions.class_windows
+    conditions.class_windows = lambda session, baseline: {"s+0p4": ("s+0p4:x", float("-inf"))}
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            url = f"sqlite:///{tmp}/bench.db"
+            migrate(url)
+            engine = make_engine(url)
+            sessions = sessionmaker(engine)
+            with sessions() as s:
+                s.add(
+                    BaselineRow(
+                        id="bl", asset_id="A", created_by="bench", gearbox_hash="x", selection={}, classes={},
+                        diagnosis_ids=[],
+                    )
+                )  # fmt: skip
+                s.execute(ConditionEvidenceRow.__table__.insert(), [_row(e) for e in evidence[: n - 15]])
+                s.commit()
+            step = behind = 0.0
+            size = 0
+            if stepping:
+                from app.persistence.db import ConditionFilterRow
+
+                with sessions() as s:
+                    conditions.compute(s, "A", keep=True)  # kept at n − 15
+                    s.execute(ConditionEvidenceRow.__table__.insert(), [_row(e) for e in evidence[n - 15 : n + 1]])
+                    s.commit()
+                with sessions() as s:
+                    t = time.perf_counter()
+                    conditions.compute(s, "A", keep=False)
+                    behind = time.perf_counter() - t
+                with sessions() as s:
+                    s.execute(
+                        delete(ConditionEvidenceRow).where(
+                            ConditionEvidenceRow.diagnosis_id == evidence[n].diagnosis_id
+                        )
+                    )
+                    s.execute(delete(ConditionFilterRow))
+                    s.commit()
+            else:
+                with sessions() as s:
+                    s.execute(ConditionEvidenceRow.__table__.insert(), [_row(e) for e in evidence[n - 15 : n]])
+                    s.commit()
             with sessions() as s:
                 t = time.perf_counter()
-                conditions.compute(s, "A")
-                took = time.perf_counter() - t
-        finally:
-            conditions.class_windows = original
-        engine.dispose()
-    return took
+                conditions.compute(s, "A", **({"keep": True} if stepping else {}))  # from nothing; kept at n
+                recompute = time.perf_counter() - t
+                s.commit()
+            if stepping:
+                with sessions() as s:
+                    size = len(s.scalar(select(ConditionFilterRow.state)))
+                    s.execute(ConditionEvidenceRow.__table__.insert(), [_row(evidence[n])])
+                    s.commit()
+                with sessions() as s:
+                    t = time.perf_counter()
+                    conditions.compute(s, "A", keep=True)
+                    step = time.perf_counter() - t
+            engine.dispose()
+    finally:
+        conditions.class_windows = original
+    return recompute, step, behind, size
 
 
 if __name__ == "__main__":

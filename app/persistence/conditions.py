@@ -7,8 +7,15 @@ Two derived things, both written in the transaction that changes what they deriv
   written, replaced or removed whenever a diagnosis's result or status changes (a job finishing, a correction
   superseding it, a re-analysis).
 - ``assets.condition``: the condition fused from the asset's evidence against its current baseline, since its
-  last maintenance or bearing replacement. Recomputed from all of that evidence, never updated by a delta, so
-  it is a function of the set of records: arrival order, repeats and which node wrote what do not change it.
+  last maintenance or bearing replacement. It is a function of the set of records: arrival order, repeats and
+  which node wrote what do not change it.
+- ``condition_filters``: the asset's filter (:class:`model.diagnosis.condition.PathFilter`) kept after its
+  newest record, so that a record arriving after it costs one step of the filter, not the whole history. A kept
+  filter given the records after it answers what fusing all of them answers, to the last digit; it is used only
+  while nothing it took has changed: it is dropped in the transaction that writes or removes evidence at or
+  before its newest record (a record arriving out of order, a re-analysis, a correction), it is not used when the
+  baseline's references, the episode or the model's constants differ from the ones it was built under, nor when
+  the evidence rows up to it are not the count it took. Then the whole history is fused again.
 
 Which records count. A diagnosis counts when it is done, not superseded by a correction, judged against the
 asset's current baseline (a hand-set one), in an operating class the baseline covers, with a quality that is not
@@ -18,11 +25,12 @@ asset's current baseline (a hand-set one), in an operating class the baseline co
 from __future__ import annotations
 
 import datetime as dt
+import math
 from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
-from sqlalchemy import delete, func, insert, select, update
+from sqlalchemy import and_, delete, false, func, insert, or_, select, update
 from sqlalchemy.orm import Session
 
 from app.core.times import iso_utc
@@ -32,6 +40,7 @@ from app.persistence.db import (
     AssetRow,
     BaselineRow,
     ConditionEvidenceRow,
+    ConditionFilterRow,
     DiagnosisRow,
     RetiredBaselineRow,
 )
@@ -43,6 +52,10 @@ from model.diagnosis.baseline import MIN_RECORDS
 CONDITION_RANK: dict[str, int] = {"alarm": 4, "watch": 3, "normal": 2, "learning": 1}
 _EVIDENCE = "planetscope.evidence"
 _CONDITIONS = "planetscope.conditions"
+_FILTERS = "planetscope.condition_filters"
+#: a kept filter is written again once this many records have been given to it since it was kept: the records
+#: after it are read and stepped through at each recompute, and a year's filter is some 0.6 MB to write
+KEEP_EVERY_RECORDS = 16
 
 
 def evidence_values(row: DiagnosisRow) -> dict[str, Any] | None:
@@ -111,11 +124,36 @@ def write_noted(session: Session) -> set[str]:
     evidence = session.info.pop(_EVIDENCE, None) or {}
     assets = session.info.pop(_CONDITIONS, None) or set()
     if evidence:
-        session.execute(delete(ConditionEvidenceRow).where(ConditionEvidenceRow.diagnosis_id.in_(list(evidence))))
+        ids = list(evidence)
+        touched = [
+            (str(a), t)
+            for a, t in session.execute(
+                select(ConditionEvidenceRow.asset_id, ConditionEvidenceRow.measured_at).where(
+                    ConditionEvidenceRow.diagnosis_id.in_(ids)
+                )
+            )
+        ]
+        session.execute(delete(ConditionEvidenceRow).where(ConditionEvidenceRow.diagnosis_id.in_(ids)))
         rows = [v for v in (evidence_values(r) for r in evidence.values() if r is not None) if v is not None]
         if rows:
             session.execute(insert(ConditionEvidenceRow), rows)
+        touched += [(r["asset_id"], r["measured_at"]) for r in rows]
+        earliest: dict[str, float] = session.info.setdefault(_FILTERS, {})
+        for asset_id, at in touched:
+            t = _epoch(at)
+            earliest[asset_id] = min(t, earliest.get(asset_id, t))
+            assets.add(asset_id)
     return assets
+
+
+def _drop_filter_after(session: Session, asset_id: str, t: float) -> None:
+    """Drop the asset's kept filter when its evidence changed at or before the filter's newest record (``t`` [s
+    since the epoch]: the earliest change): what it took is no longer the evidence. A record after it is only the
+    filter's next step. Under the asset's lock (:func:`refresh_conditions`), so that a transaction stepping the
+    filter and one dropping it take their turns."""
+    session.execute(
+        delete(ConditionFilterRow).where(ConditionFilterRow.asset_id == asset_id, ConditionFilterRow.last_at >= t)
+    )
 
 
 def _epoch(t: dt.datetime) -> float:
@@ -131,8 +169,92 @@ def episode_start(session: Session, asset_id: str) -> dt.datetime | None:
     )
 
 
-def compute(session: Session, asset_id: str) -> dict[str, Any]:
-    """The asset's condition now, from its evidence against its current baseline since its episode began."""
+def filter_key(baseline_id: str, references: dict[str, tuple[str, float]], start_s: float | None) -> str:
+    """What an asset's filter is built under: its baseline's classes (their references and windows), its episode's
+    start and the model's constants (:func:`model.diagnosis.condition.fingerprint`)."""
+    import hashlib
+
+    parts = (baseline_id, sorted(references.items()), start_s, cond.fingerprint())
+    return hashlib.sha256(repr(parts).encode()).hexdigest()[:40]
+
+
+def _datetime(t: float) -> dt.datetime:
+    """A time [s since the epoch] taken from a stored one (:func:`_epoch`) as that stored time again: to the
+    microsecond, which a double keeps for these dates."""
+    return dt.datetime.fromtimestamp(t, dt.UTC)
+
+
+def _counting(asset_id: str, references: dict[str, tuple[str, float]], start: dt.datetime | None) -> list[Any]:
+    """The conditions of the asset's evidence rows that count against ``references`` since ``start``: a record
+    counts when its class's reference is the baseline's and it is newer than every record that class rests on
+    (those are the reference, and a record among them that the baseline refused is not a change since it)."""
+    classes = [
+        and_(
+            ConditionEvidenceRow.operating_class == name,
+            ConditionEvidenceRow.reference == ref,
+            *([ConditionEvidenceRow.measured_at > _datetime(after)] if math.isfinite(after) else []),
+        )
+        for name, (ref, after) in sorted(references.items())
+    ]
+    where = [ConditionEvidenceRow.asset_id == asset_id, or_(*classes) if classes else false()]
+    if start is not None:
+        where.append(ConditionEvidenceRow.measured_at >= start)
+    return where
+
+
+def _counted(
+    session: Session,
+    asset_id: str,
+    references: dict[str, tuple[str, float]],
+    start: dt.datetime | None,
+    since: dt.datetime | None = None,
+) -> list[ConditionEvidenceRow]:
+    """The asset's evidence rows that count (:func:`_counting`), from ``since`` on when given, in time order."""
+    query = select(ConditionEvidenceRow).where(*_counting(asset_id, references, start))
+    if since is not None:
+        query = query.where(ConditionEvidenceRow.measured_at >= since)
+    return list(session.scalars(query.order_by(ConditionEvidenceRow.measured_at, ConditionEvidenceRow.diagnosis_id)))
+
+
+def _evidence(rows: Iterable[ConditionEvidenceRow]) -> list[cond.Evidence]:
+    return [
+        cond.Evidence(
+            at_s=_epoch(r.measured_at),
+            diagnosis_id=r.diagnosis_id,
+            degree_percent=r.degree_step * np.arange(len(r.log_likelihood)),
+            log_likelihood=np.array([-np.inf if v is None else float(v) for v in r.log_likelihood]),
+            unexplained_log_evidence=float(r.unexplained_log),
+            quality=r.quality,
+        )
+        for r in rows
+    ]
+
+
+def _kept_filter(
+    session: Session, asset_id: str, key: str, references: dict[str, tuple[str, float]], start: dt.datetime | None
+) -> tuple[cond.PathFilter, ConditionFilterRow] | None:
+    """The asset's kept filter when it was built under ``key`` and the evidence up to it is still what it took."""
+    row = session.get(ConditionFilterRow, asset_id, populate_existing=True)
+    if row is None or row.key != key:
+        return None
+    try:
+        kept = cond.PathFilter.from_bytes(row.state)
+    except ValueError:
+        return None
+    if kept.last_key is None or kept.last_key[0] != row.last_at:
+        return None
+    upto = session.scalar(
+        select(func.count())
+        .select_from(ConditionEvidenceRow)
+        .where(*_counting(asset_id, references, start), ConditionEvidenceRow.measured_at <= _datetime(row.last_at))
+    )
+    return (kept, row) if upto == row.rows else None
+
+
+def compute(session: Session, asset_id: str, keep: bool = False) -> dict[str, Any]:
+    """The asset's condition now, from its evidence against its current baseline since its episode began: its kept
+    filter stepped through the records after it, or else all of them. ``keep``: write the filter back (the
+    recompute in a diagnosis's transaction does; a read does not)."""
     baseline = session.scalar(select(BaselineRow).where(BaselineRow.asset_id == asset_id))
     start = episode_start(session, asset_id)
     if baseline is None:
@@ -147,42 +269,64 @@ def compute(session: Session, asset_id: str) -> dict[str, Any]:
         out.update(baseline_id=None, episode_start=iso_utc(start))
         return out
     references = class_windows(session, baseline)
-    query = select(ConditionEvidenceRow).where(
-        ConditionEvidenceRow.asset_id == asset_id,
-        ConditionEvidenceRow.reference.in_([ref for ref, _ in references.values()]),
-    )
-    if start is not None:
-        query = query.where(ConditionEvidenceRow.measured_at >= start)
-    found = session.scalars(query.order_by(ConditionEvidenceRow.measured_at, ConditionEvidenceRow.diagnosis_id))
-    # a record counts when it is newer than every record its class's baseline rests on (those are the reference,
-    # and a record among them that the baseline refused is not a change since it)
-    rows = [
-        r
-        for r in found
-        if r.operating_class in references
-        and references[r.operating_class][0] == r.reference
-        and _epoch(r.measured_at) > references[r.operating_class][1]
-    ]
-    evidence = [
-        cond.Evidence(
-            at_s=_epoch(r.measured_at),
-            diagnosis_id=r.diagnosis_id,
-            degree_percent=r.degree_step * np.arange(len(r.log_likelihood)),
-            log_likelihood=np.array([-np.inf if v is None else float(v) for v in r.log_likelihood]),
-            unexplained_log_evidence=float(r.unexplained_log),
-            quality=r.quality,
-        )
-        for r in rows
-    ]
+    start_s = _epoch(start) if start else None
+    key = filter_key(baseline.id, references, start_s)
+    found = _kept_filter(session, asset_id, key, references, start)
+    filt: cond.PathFilter | None = None
+    taken = 0
+    if found is not None:
+        filt, kept_row = found
+        since = _datetime(kept_row.last_at - 1.0)
+        assert filt.last_key is not None
+        last_key = filt.last_key
+        rows = [
+            r
+            for r in _counted(session, asset_id, references, start, since)
+            if (_epoch(r.measured_at), r.diagnosis_id) > last_key
+        ]
+        evidence = sorted(_evidence(rows), key=lambda e: (e.at_s, e.diagnosis_id))
+        taken = kept_row.rows
+        if evidence and cond.onset_step_days((evidence[-1].at_s - filt.start) / cond.DAY_S) != filt.step:
+            filt = None  # the episode has outgrown the filter's onset grid: a coarser one, from the start
+    fresh = filt is None
+    if fresh:
+        rows = _counted(session, asset_id, references, start)
+        evidence = _evidence(rows)
+        filt = cond.start_filter(evidence, episode_start_s=start_s)
+        taken = 0
+        evidence = sorted({e.diagnosis_id: e for e in evidence}.values(), key=lambda e: (e.at_s, e.diagnosis_id))
     learning = {"baseline": baseline.id, "learned": is_learned(baseline)}
-    if not evidence:
+    if taken + len(evidence) == 0:
         # nothing counts yet: which classes the baseline covers, and (learned) what the others still need
         learning.update(learning_status(session, asset_id) if is_learned(baseline) else {})
         learning["covered"] = sorted(baseline.classes or {})
-    result = cond.fuse(evidence, episode_start_s=_epoch(start) if start else None, learning=learning)
+    if filt is None:
+        result = cond.fuse([], learning=learning)
+    else:
+        for e in evidence:
+            filt.add(e)
+        result = filt.condition(learning=learning)
+        if keep and filt.last_key is not None and (fresh or len(evidence) >= KEEP_EVERY_RECORDS):
+            _keep(session, asset_id, key, filt, taken + len(evidence))
     out = dict(result.as_dict())
     out.update(baseline_id=baseline.id, episode_start=iso_utc(start), history=result.history)
     return out
+
+
+def _keep(session: Session, asset_id: str, key: str, filt: cond.PathFilter, rows: int) -> None:
+    """Write the asset's filter (replacing any kept before)."""
+    assert filt.last_key is not None
+    session.execute(delete(ConditionFilterRow).where(ConditionFilterRow.asset_id == asset_id))
+    session.execute(
+        insert(ConditionFilterRow).values(
+            asset_id=asset_id,
+            key=key,
+            last_at=filt.last_key[0],
+            rows=rows,
+            state=filt.to_bytes(),
+            updated_at=dt.datetime.now(dt.UTC),
+        )
+    )
 
 
 def class_windows(session: Session, baseline: BaselineRow) -> dict[str, tuple[str, float]]:
@@ -209,12 +353,15 @@ def refresh_conditions(session: Session, asset_ids: Iterable[str]) -> None:
     :func:`app.persistence.assets.refresh_assets`, which took each asset's advisory lock on PostgreSQL: two
     transactions that change one asset's records compute its condition one after the other, the second from
     both)."""
-    for asset_id in sorted(set(asset_ids)):
+    changed: dict[str, float] = session.info.pop(_FILTERS, None) or {}
+    for asset_id in sorted(set(asset_ids) | set(changed)):
+        if asset_id in changed:
+            _drop_filter_after(session, asset_id, changed[asset_id])
         found = session.execute(select(AssetRow.condition_state).where(AssetRow.asset_id == asset_id)).one_or_none()
         if found is None:
             continue
         before = found[0]
-        doc = compute(session, asset_id)
+        doc = compute(session, asset_id, keep=True)
         outbox.state_changed(session, asset_id, before, doc)
         session.execute(
             update(AssetRow)

@@ -24,6 +24,7 @@ from sqlalchemy import (
     ForeignKey,
     Index,
     Integer,
+    LargeBinary,
     String,
     Text,
     TypeDecorator,
@@ -287,6 +288,23 @@ class ConditionEvidenceRow(Base):
     log_likelihood: Mapped[list] = mapped_column(JSON)
     unexplained_log: Mapped[float] = mapped_column(Float)
     __table_args__ = (Index("ix_condition_evidence_asset", "asset_id", "measured_at"),)
+
+
+class ConditionFilterRow(Base):
+    """An asset's condition filter (:class:`model.diagnosis.condition.PathFilter`) kept after its evidence up to
+    ``last_at``, so that the next record costs one step of the filter and not the whole history. Derived and
+    disposable: dropped in the transaction that changes evidence at or before ``last_at``, rebuilt from the
+    evidence whenever it is missing or was kept under another ``key`` (baseline, episode, constants)."""
+
+    __tablename__ = "condition_filters"
+    asset_id: Mapped[str] = mapped_column(String(64), primary_key=True)
+    #: what the filter was built under (:func:`app.persistence.conditions.filter_key`)
+    key: Mapped[str] = mapped_column(String(64))
+    #: the newest record it has taken [s since the epoch], and how many evidence rows up to it count (any quality)
+    last_at: Mapped[float] = mapped_column(Float)
+    rows: Mapped[int] = mapped_column(Integer)
+    state: Mapped[bytes] = mapped_column(LargeBinary)
+    updated_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
 
 
 class RetiredBaselineRow(Base):

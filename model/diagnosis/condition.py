@@ -38,7 +38,7 @@ p₁; with an unexplained change from t_u (prior onset rate
 turbine's own),
 
     p(c | t_u) = BB(c_{t_i < t_u}; α₀, β₀) BB(c_{t_i ≥ t_u}; α₁, β₁)
-    p(c | none) = (1 − h) BB(c; α₀, β₀) + h BB(c; α₁, β₁)                                    (115)
+    p(c | none by now) = (1 − h) BB(c; α₀, β₀) + h BB(c; α₁, β₁)                                    (115)
 
 with BB the Beta–Bernoulli marginal of a sequence (p₀ ~ Beta(α₀, β₀),
 p₁ ~ Beta(α₁, β₁): :data:`UNEXPLAINED_RATE_BEFORE`, :data:`UNEXPLAINED_RATE_AFTER`),
@@ -66,11 +66,17 @@ P = P(d ≥ 20 %) + (1 − P(d ≥ 20 %)) P(U), the two channels' evidence being
 independent (an alarm needs a degree). It is applied record by record in time order, so
 one noisy record neither raises nor clears it.
 
+Record by record. The sums are carried from one record to the next by a :class:`PathFilter`: at each record
+the onset grid ends at that record (the paths whose onset is still ahead read degree 0, with the healthy path),
+so a record costs one pass over the onsets, and the state after it is what the records up to it say. The
+service keeps an asset's filter between its records; :func:`fuse` runs one over a whole history.
+
 Pure numerical code: times are seconds since the epoch (UTC), degrees in %.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -123,8 +129,11 @@ RULE = (
     "for watch, a sustained change that no modelled cause explains counts with the degree at or above 20 %."
 )
 #: The onset grid's step [days] (finer onsets are not told apart by records a few hours apart) and most points
+#: (the step doubles when an episode outgrows them: :func:`onset_step_days`)
 ONSET_STEP_DAYS = 0.5
 ONSET_POINTS_MAX = 2000
+#: The stored form of a :class:`PathFilter` (part of its :func:`fingerprint`)
+FILTER_VERSION = 1
 INTERVAL_PROBABILITY = 0.90
 #: The most points of the fused degree's band over time an answer carries
 PATH_POINTS = 200
@@ -245,55 +254,54 @@ def record_terms(e: Evidence, degrees: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 class _UnexplainedChannel:
-    """Eq. 115 over the onset grid: the Beta–Bernoulli change point of a turbine's rate of unexplained records.
+    """Eq. 115 over the onsets a filter has passed: the Beta–Bernoulli change point of a turbine's rate of
+    unexplained records.
 
     Each marginal is kept as its running log, one record's predictive probability at a time:
-    BB(c₁…c_n c; α, β) = BB(c₁…c_n; α, β) × ((α + k) or (β + n − k)) / (α + β + n)."""
+    BB(c₁…c_n c; α, β) = BB(c₁…c_n; α, β) × ((α + k) or (β + n − k)) / (α + β + n). An onset not yet passed
+    has seen only "before" records, so its marginal is the running one over every record (``bb_before``); when a
+    record passes it, it starts its own "after" counts from there."""
 
-    def __init__(self, onsets: np.ndarray, start: float, step_days: float) -> None:
-        p_point = 1.0 - math.exp(-UNEXPLAINED_ONSET_RATE_PER_YEAR * step_days / 365.25)
-        allowed = onsets >= start + UNEXPLAINED_BEFORE_DAYS * DAY_S
-        self.log_prior = np.where(allowed, math.log(p_point), -np.inf)
-        h = UNEXPLAINED_STEADY_SHARE
-        log_none = math.log(max(1.0 - p_point * int(allowed.sum()), 1e-12))
-        self.log_none = np.array([log_none + math.log1p(-h), log_none + math.log(h)])  # before's rate, after's
-        self.n_before = np.zeros(onsets.size)
-        self.k_before = np.zeros(onsets.size)
-        self.n_after = np.zeros(onsets.size)
-        self.k_after = np.zeros(onsets.size)
-        self.log_bb = np.zeros(onsets.size)  # log BB(before) + log BB(after), by onset
+    def __init__(self, start: float, step_days: float) -> None:
+        self.p_point = 1.0 - math.exp(-UNEXPLAINED_ONSET_RATE_PER_YEAR * step_days / 365.25)
+        self.first_allowed = start + UNEXPLAINED_BEFORE_DAYS * DAY_S
+        self.log_bb = np.zeros(0)  # log BB(before) + log BB(after), by passed onset
+        self.n_after = np.zeros(0)
+        self.k_after = np.zeros(0)
+        self.allowed = np.zeros(0, dtype=bool)
+        self.bb_before = self.bb_after = 0.0  # log BB(all records) at the rates before and after a change
         self.n = self.k = 0.0
 
     @staticmethod
-    def _log_predictive(k: np.ndarray, n: np.ndarray, ab: tuple[float, float], c: float) -> np.ndarray:
+    def _log_predictive(k: Any, n: Any, ab: tuple[float, float], c: float) -> Any:
         a, b = ab
         return np.log((a + k if c else b + n - k) / (a + b + n))
 
-    def add(self, reached: int, unexplained: bool) -> float:
-        """Count a record whose time has passed the first ``reached`` onsets (c_i: ``unexplained``) and return
-        P(an unexplained change by now)."""
+    def pass_onsets(self, onsets: np.ndarray) -> None:
+        """The record about to be counted is the first after ``onsets`` [s since the epoch]."""
+        grow = onsets.size
+        self.log_bb = np.concatenate((self.log_bb, np.full(grow, self.bb_before)))
+        self.n_after = np.concatenate((self.n_after, np.zeros(grow)))
+        self.k_after = np.concatenate((self.k_after, np.zeros(grow)))
+        self.allowed = np.concatenate((self.allowed, onsets >= self.first_allowed))
+
+    def add(self, unexplained: bool) -> float:
+        """Count a record (c_i: ``unexplained``), after every onset passed, and return P(an unexplained change by
+        now): the onsets passed against "none by now" (prior 1 − p A, A the onsets allowed so far), whose rate is
+        the turbine's own p₀ or, with weight h, a steady rate like a changed one's."""
         c = 1.0 if unexplained else 0.0
-        a, b = slice(None, reached), slice(reached, None)  # onsets passed (the record is after them), and ahead
-        self.log_bb[a] += self._log_predictive(self.k_after[a], self.n_after[a], UNEXPLAINED_RATE_AFTER, c)
-        self.log_bb[b] += self._log_predictive(self.k_before[b], self.n_before[b], UNEXPLAINED_RATE_BEFORE, c)
-        self.n_after[a] += 1.0
-        self.k_after[a] += c
-        self.n_before[b] += 1.0
-        self.k_before[b] += c
-        k, n = np.array([self.k]), np.array([self.n])
-        self.log_none += np.array(
-            [
-                self._log_predictive(k, n, UNEXPLAINED_RATE_BEFORE, c)[0],
-                self._log_predictive(k, n, UNEXPLAINED_RATE_AFTER, c)[0],
-            ]
-        )
+        self.log_bb += self._log_predictive(self.k_after, self.n_after, UNEXPLAINED_RATE_AFTER, c)
+        self.n_after += 1.0
+        self.k_after += c
+        self.bb_before += float(self._log_predictive(self.k, self.n, UNEXPLAINED_RATE_BEFORE, c))
+        self.bb_after += float(self._log_predictive(self.k, self.n, UNEXPLAINED_RATE_AFTER, c))
         self.n, self.k = self.n + 1.0, self.k + c
-        log_u = self.log_prior + self.log_bb
-        # onsets after this record are not yet a change: their mass is the "none" hypothesis's
-        changed = _logsumexp(log_u[a])
+        changed = _logsumexp(self.log_bb[self.allowed]) + math.log(self.p_point)
         if not math.isfinite(changed):
             return 0.0
-        rest = _logsumexp(np.concatenate((self.log_none, log_u[b])))
+        h = UNEXPLAINED_STEADY_SHARE
+        log_none = math.log(max(1.0 - self.p_point * int(self.allowed.sum()), 1e-12))
+        rest = log_none + float(np.logaddexp(math.log1p(-h) + self.bb_before, math.log(h) + self.bb_after))
         return 1.0 / (1.0 + math.exp(rest - changed))
 
 
@@ -309,11 +317,18 @@ def _logsumexp(x: np.ndarray) -> float:
 
 def reading_scales(sigma: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The nodes s_k and weights w_k of Eq. 116 (ln s ~ N(0, σ²), Gauss–Hermite); one node s = 1 when σ = 0."""
-    sigma = READING_SCALE_SIGMA if sigma is None else sigma
+    return _reading_scales(READING_SCALE_SIGMA if sigma is None else sigma, READING_SCALE_NODES)
+
+
+@functools.lru_cache(maxsize=8)
+def _reading_scales(sigma: float, nodes: int) -> tuple[np.ndarray, np.ndarray]:
     if sigma <= 0.0:
-        return np.ones(1), np.ones(1)
-    x, w = np.polynomial.hermite_e.hermegauss(READING_SCALE_NODES)
-    return np.exp(sigma * x), w / w.sum()
+        scales, weights = np.ones(1), np.ones(1)
+    else:
+        x, w = np.polynomial.hermite_e.hermegauss(nodes)
+        scales, weights = np.exp(sigma * x), w / w.sum()
+    scales.flags.writeable = weights.flags.writeable = False
+    return scales, weights
 
 
 def _true_mass(read_mass: np.ndarray, scales: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -341,10 +356,340 @@ def _hdi(grid: np.ndarray, mass: np.ndarray, probability: float) -> tuple[float,
     return float(grid[keep].min()), float(grid[keep].max())
 
 
+#: Above four times this many values, a weighted quantile is found in this many equal-width buckets of value, and
+#: only the bucket it falls in is sorted (the paths' projected alarm dates are some half a million a year)
+QUANTILE_BUCKETS = 1024
+
+
 def _quantiles(values: np.ndarray, weights: np.ndarray, qs: Sequence[float]) -> list[float]:
+    """The weighted quantiles ``qs`` of ``values``: for each q, the smallest value whose cumulative weight (in
+    value order, ties in index order) reaches q of the total. The buckets give the same value as sorting all of
+    them: they keep the values' order, and only the summation order of the weights differs."""
+    total = max(float(weights.sum()), 1e-300)
+    if values.size > 4 * QUANTILE_BUCKETS:
+        lo, hi = float(values.min()), float(values.max())
+        if hi > lo:
+            bucket = np.minimum(((values - lo) * (QUANTILE_BUCKETS / (hi - lo))).astype(np.intp), QUANTILE_BUCKETS - 1)
+            mass = np.bincount(bucket, weights=weights, minlength=QUANTILE_BUCKETS)
+            reached = np.cumsum(mass)
+            out = []
+            for q in qs:
+                b = min(int(np.searchsorted(reached, q * total)), QUANTILE_BUCKETS - 1)
+                inside = np.flatnonzero(bucket == b)
+                if inside.size == 0:
+                    break
+                order = inside[np.argsort(values[inside], kind="stable")]
+                cdf = (reached[b] - mass[b] + np.cumsum(weights[order])) / total
+                out.append(float(values[order][min(int(np.searchsorted(cdf, q)), order.size - 1)]))
+            if len(out) == len(qs):
+                return out
     order = np.argsort(values, kind="stable")
-    cdf = np.cumsum(weights[order]) / max(weights.sum(), 1e-300)
+    cdf = np.cumsum(weights[order]) / total
     return [float(values[order][min(int(np.searchsorted(cdf, q)), values.size - 1)]) for q in qs]
+
+
+def onset_step_days(span_days: float) -> float:
+    """The onset grid's step [days] for an episode ``span_days`` long: ONSET_STEP_DAYS, doubled until the span
+    takes at most ONSET_POINTS_MAX onsets (so a filter keeps its grid for 1000 days, then 2000, …)."""
+    step = ONSET_STEP_DAYS
+    while span_days / step > ONSET_POINTS_MAX:
+        step *= 2.0
+    return step
+
+
+def fingerprint() -> str:
+    """The constants a filter's sums depend on: a kept filter (:meth:`PathFilter.to_bytes`) is read back only
+    under the same ones."""
+    import hashlib
+
+    parts = (
+        FILTER_VERSION,
+        ONSET_RATE_PER_YEAR,
+        GROWTH_RATES.tobytes().hex(),
+        UNEXPLAINED_SHARE,
+        RECORD_WEIGHT,
+        UNEXPLAINED_ONSET_RATE_PER_YEAR,
+        UNEXPLAINED_MARGIN,
+        UNEXPLAINED_RATE_BEFORE,
+        UNEXPLAINED_RATE_AFTER,
+        UNEXPLAINED_STEADY_SHARE,
+        UNEXPLAINED_BEFORE_DAYS,
+        READING_SCALE_SIGMA,
+        READING_SCALE_NODES,
+        ENTER_PROBABILITY,
+        LEAVE_PROBABILITY,
+        ONSET_STEP_DAYS,
+        ONSET_POINTS_MAX,
+        PATH_POINTS,
+        DEGREE_GRID.size,
+    )
+    return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
+
+
+class PathFilter:
+    """Eqs. 111, 113–116 record by record: the posterior over the paths, the unexplained channel and the state,
+    carried from one record to the next, so that a new record costs one pass over the onsets (not over the
+    history). :func:`fuse` is this filter run over a history; a filter kept after some records
+    (:meth:`to_bytes`) and given the rest gives the same digits.
+
+    The onset grid is ``start`` + k ``step_days`` [days], k = 0, 1, …; at each record it ends at the record
+    (the onsets after it are not yet in the model: their paths read degree 0, as the healthy path does, and are
+    counted with it), so no record's state depends on how long the history will be."""
+
+    def __init__(
+        self, start_s: float, step_days: float, watch_percent: float = 20.0, alarm_percent: float = 50.0
+    ) -> None:
+        self.start = float(start_s)
+        self.step = float(step_days)
+        self.watch = float(watch_percent)
+        self.alarm = float(alarm_percent)
+        p_onset = 1.0 - math.exp(-ONSET_RATE_PER_YEAR * self.step / 365.25)
+        self.p_onset = p_onset
+        self.log_prior_path = math.log(p_onset) - math.log(GROWTH_RATES.size)
+        self._log_path = np.zeros((0, GROWTH_RATES.size))  # by passed onset and rate; rows beyond ``active`` spare
+        self.active = 0  # onsets passed
+        self.log_healthy = 0.0  # Σ_i τ ℓ̃_i(0): every path not yet begun, and the healthy one
+        self.channel = _UnexplainedChannel(self.start, self.step)
+        self.p_unexplained = 0.0
+        self.state = "normal"
+        self.since: float | None = None
+        self.history: list[dict[str, Any]] = []
+        self.path_every = 1
+        self.path: list[tuple[int, float, float, float, float]] = []  # (record index, time, median, low, high)
+        self.records = 0
+        self.first_at: float | None = None
+        self.last_key: tuple[float, str] | None = None  # the newest record given, of any quality
+        self.last_mass: np.ndarray | None = None  # the newest record's read degree, unnormalised, on DEGREE_GRID
+        self.recent: list[tuple[float, str]] = []  # (time, quality) of the last EVIDENCE_WINDOW_DAYS's records
+
+    def onsets(self, count: int) -> np.ndarray:
+        """The first ``count`` onsets [s since the epoch]."""
+        return self.start + DAY_S * (np.arange(count) * self.step)
+
+    def reached(self, t: float) -> int:
+        """How many onsets are at or before ``t`` [s since the epoch]."""
+        if t < self.start:
+            return 0
+        k = int((t - self.start) / (DAY_S * self.step))
+        while self.start + DAY_S * ((k + 1) * self.step) <= t:
+            k += 1
+        while k >= 0 and self.start + DAY_S * (k * self.step) > t:
+            k -= 1
+        return k + 1
+
+    def _pass(self, reached: int) -> None:
+        """Onsets up to ``reached`` begin their paths: each takes the prior and the healthy sum so far."""
+        if reached > self._log_path.shape[0]:
+            grown = np.zeros((max(reached, 2 * self._log_path.shape[0], 64), GROWTH_RATES.size))
+            grown[: self.active] = self._log_path[: self.active]
+            self._log_path = grown
+        self._log_path[self.active : reached] = self.log_prior_path + self.log_healthy
+        self.channel.pass_onsets(self.onsets(reached)[self.active :])
+        self.active = reached
+
+    def add(self, e: Evidence) -> None:
+        """Weigh the next record (its time and id after every record before): Eqs. 113–115, then the state (114)."""
+        key = (e.at_s, e.diagnosis_id)
+        if self.last_key is not None and key <= self.last_key:
+            raise ValueError(f"record {e.diagnosis_id} is not after {self.last_key[1]}: a filter takes them in order")
+        self.last_key = key
+        if e.quality == "bad" or e.at_s < self.start:
+            return
+        table, margin = record_terms(e, DEGREE_GRID)
+        reached = self.reached(e.at_s)
+        if reached > self.active:
+            self._pass(reached)
+        active = self.active
+        rates = GROWTH_RATES[None, :]
+        per_step = 1.0 / (DEGREE_GRID[1] - DEGREE_GRID[0])
+        # each path's degree at the record (Eq. 111), as an index into the record's ℓ̃ on DEGREE_GRID
+        idx = np.clip(
+            np.rint((rates * (e.at_s / DAY_S) - (self.onsets(active)[:, None] / DAY_S) * rates) * per_step),
+            0,
+            DEGREE_GRID.size - 1,
+        ).astype(np.intp)
+        log_path = self._log_path[:active]
+        log_path += RECORD_WEIGHT * table[idx]
+        self.log_healthy += RECORD_WEIGHT * float(table[0])
+        self.p_unexplained = self.channel.add(margin >= UNEXPLAINED_MARGIN)
+        # degree 0: the healthy path and the paths not yet begun, prior 1 − p × (onsets passed)
+        log_zero = math.log(max(1.0 - self.p_onset * active, 1e-12)) + self.log_healthy
+        top = max(float(log_path.max()) if active else -math.inf, log_zero)
+        read_mass = np.bincount(idx.ravel(), weights=np.exp(log_path - top).ravel(), minlength=DEGREE_GRID.size)
+        read_mass[0] += math.exp(log_zero - top)
+        total = float(read_mass.sum())
+        scales, scale_w = reading_scales()
+        exceed = {
+            "alarm": _tail_at(read_mass, self.alarm, scales, scale_w, per_step) / total,
+            "watch": _tail_at(read_mass, self.watch, scales, scale_w, per_step) / total,
+            "unexplained_change": self.p_unexplained,
+        }
+        i = self.records
+        self.records += 1
+        if self.first_at is None:
+            self.first_at = e.at_s
+        self.last_mass = read_mass
+        if i % self.path_every == 0:
+            self.path.append((i, e.at_s, *_degree_summary(_true_mass(read_mass, scales, scale_w))))
+            if len(self.path) >= PATH_POINTS:
+                self.path_every *= 2
+                self.path = [p for p in self.path if p[0] % self.path_every == 0]
+        self.recent = [r for r in self.recent if r[0] >= e.at_s - EVIDENCE_WINDOW_DAYS * DAY_S]
+        self.recent.append((e.at_s, e.quality))
+        new = _next_state(self.state, exceed)
+        if new != self.state:
+            # watch entered from normal on the unexplained change, where the degree alone would not have done it
+            alone = self.state == "normal" and new == "watch" and exceed["watch"] < ENTER_PROBABILITY
+            reason = "unexplained" if alone else "degree"
+            self.history.append(
+                {"at": _iso(e.at_s), "from": self.state, "to": new, "diagnosis_id": e.diagnosis_id, "reason": reason}
+            )
+            if self.state == "normal":
+                self.since = e.at_s
+            self.state = new
+
+    def condition(self, now_s: float | None = None, learning: dict[str, Any] | None = None) -> Condition:
+        """The condition after the records given, its degree read at ``now_s`` (default: the newest record's)."""
+        if not self.records:
+            return Condition(state="learning", quality={"level": "none", "learning": learning or {}})
+        assert self.first_at is not None and self.last_mass is not None
+        t_last = self.recent[-1][0]
+        now = max(now_s if now_s is not None else t_last, t_last)
+        count = max(self.reached(now), self.active)
+        rates = GROWTH_RATES
+        onsets = self.onsets(count)
+        T0, R = np.meshgrid(onsets, rates, indexing="ij")  # (onsets, rates)
+        log_path = np.full(T0.shape, self.log_prior_path + self.log_healthy)  # onsets after the newest record
+        log_path[: self.active] = self._log_path[: self.active]
+        log_h = math.log(max(1.0 - self.p_onset * count, 1e-12)) + self.log_healthy
+        scales, scale_w = reading_scales()
+        per_step = 1.0 / (DEGREE_GRID[1] - DEGREE_GRID[0])
+        # the degree now, its posterior and what follows from the paths
+        degree_now = np.minimum(np.maximum(R * (now - T0) / DAY_S, 0.0), 100.0)
+        norm = float(np.logaddexp(log_h, special.logsumexp(log_path)))
+        w_path = np.exp(log_path - norm)
+        w_h = math.exp(log_h - norm)
+        idx = np.clip(np.rint(degree_now * per_step).astype(np.intp), 0, DEGREE_GRID.size - 1)
+        read = np.bincount(idx.ravel(), weights=w_path.ravel(), minlength=DEGREE_GRID.size)
+        read[0] += w_h
+        exceed_now = {
+            "watch": _tail_at(read, self.watch, scales, scale_w, per_step),
+            "alarm": _tail_at(read, self.alarm, scales, scale_w, per_step),
+        }
+        post = _true_mass(read, scales, scale_w)
+        post = post / post.sum()
+        cdf = np.cumsum(post)
+        median = float(DEGREE_GRID[min(int(np.searchsorted(cdf, 0.5)), DEGREE_GRID.size - 1)])
+        interval = _hdi(DEGREE_GRID, post, INTERVAL_PROBABILITY)
+        loose = degree_now > 0
+        p_loose = float(w_path[loose].sum())
+        path = [p[1:] for p in self.path]
+        if self.path[-1][0] != self.records - 1:
+            path.append((t_last, *_degree_summary(_true_mass(self.last_mass, scales, scale_w))))
+        out = Condition(
+            state=self.state,
+            degree_percent=median,
+            interval_percent=interval,
+            looseness_probability=p_loose,
+            unexplained_change_probability=self.p_unexplained,
+            exceedance=exceed_now,
+            since=self.since if self.state != "normal" else None,
+            records=self.records,
+            first_at=self.first_at,
+            last_at=t_last,
+            episode_start=self.start,
+            history=[dict(h) for h in self.history],
+            path=path,
+            posterior=post,
+        )
+        if p_loose >= 0.5:
+            wl = w_path[loose]
+            # over the reading scales (Eq. 116): the true growth is r / s, and the true degree reaches the alarm
+            # when the read one reaches s × alarm, at t₀ + s alarm / r
+            read_alarm = self.alarm * scales[None, :]
+            wk = (wl[:, None] * scale_w[None, :]).ravel()
+            growth = (R[loose][:, None] * 30.0 / scales[None, :]).ravel()
+            q = _quantiles(growth, wk, (0.05, 0.5, 0.95))
+            out.growth_percent_per_30d = q[1]
+            out.growth_interval_percent_per_30d = (q[0], q[2])
+            out.onset_at = _quantiles(T0[loose], wl, (0.5,))[0]
+            below = (degree_now[loose][:, None] < read_alarm).ravel()
+            if exceed_now["alarm"] < 0.5 and wk[below].sum() > 0:
+                t_alarm = (T0[loose][:, None] + read_alarm / R[loose][:, None] * DAY_S).ravel()
+                qa = _quantiles(t_alarm[below], wk[below], (0.05, 0.5, 0.95))
+                out.projected_alarm_at = qa[1]
+                out.projected_alarm_interval = (qa[0], qa[2])
+        out.quality = evidence_quality(self.recent, now)
+        return out
+
+    def to_bytes(self) -> bytes:
+        """The filter as a NumPy archive (no pickle: :meth:`from_bytes` loads it with ``allow_pickle=False``)."""
+        import io
+        import json
+
+        ch = self.channel
+        meta = {
+            "fingerprint": fingerprint(),
+            "state": self.state,
+            "history": self.history,
+            "last_id": self.last_key[1] if self.last_key else None,
+            "recent_quality": [q for _, q in self.recent],
+        }
+        nan = math.nan
+        scalars = [
+            self.start, self.step, self.watch, self.alarm, self.log_healthy, self.p_unexplained,
+            nan if self.since is None else self.since, float(self.path_every), float(self.records),
+            nan if self.first_at is None else self.first_at, nan if self.last_key is None else self.last_key[0],
+            ch.bb_before, ch.bb_after, ch.n, ch.k,
+        ]  # fmt: skip
+        buf = io.BytesIO()
+        np.savez(
+            buf,
+            meta=np.array(json.dumps(meta)),
+            scalars=np.array(scalars, dtype=float),
+            log_path=self._log_path[: self.active],
+            channel=np.stack((ch.log_bb, ch.n_after, ch.k_after, ch.allowed.astype(float))),
+            path=np.array(self.path, dtype=float).reshape(-1, 5),
+            recent_at=np.array([t for t, _ in self.recent], dtype=float),
+            last_mass=self.last_mass if self.last_mass is not None else np.zeros(0),
+        )
+        return buf.getvalue()
+
+    @classmethod
+    def from_bytes(cls, data: bytes) -> PathFilter:
+        """A filter kept by :meth:`to_bytes`; ValueError when it was kept under other constants or is damaged."""
+        import io
+        import json
+        import zipfile
+
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as z:
+                meta = json.loads(str(z["meta"]))
+                s = z["scalars"]
+                arrays = {k: z[k] for k in ("log_path", "channel", "path", "recent_at", "last_mass")}
+        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # zip, member or JSON damage
+            raise ValueError(f"not a kept filter: {exc}") from exc
+        if meta.get("fingerprint") != fingerprint():
+            raise ValueError("the filter was kept under other constants")
+        (start, step, watch, alarm, log_healthy, p_u, since, every, records, first_at, last_at,
+         bb_before, bb_after, n, k) = (float(v) for v in s)  # fmt: skip
+        f = cls(start, step, watch, alarm)
+        f.log_healthy, f.p_unexplained = log_healthy, p_u
+        f.since = None if math.isnan(since) else since
+        f.path_every, f.records = int(every), int(records)
+        f.first_at = None if math.isnan(first_at) else first_at
+        f.last_key = None if math.isnan(last_at) else (last_at, str(meta["last_id"]))
+        f.state, f.history = str(meta["state"]), list(meta["history"])
+        f.active = arrays["log_path"].shape[0]
+        f._log_path = np.array(arrays["log_path"], dtype=float).reshape(f.active, GROWTH_RATES.size)
+        ch = f.channel
+        ch.log_bb, ch.n_after, ch.k_after = (np.array(row, dtype=float) for row in arrays["channel"][:3])
+        ch.allowed = arrays["channel"][3] > 0.5
+        ch.bb_before, ch.bb_after, ch.n, ch.k = bb_before, bb_after, n, k
+        f.path = [(int(p[0]), float(p[1]), float(p[2]), float(p[3]), float(p[4])) for p in arrays["path"]]
+        f.recent = list(zip((float(t) for t in arrays["recent_at"]), meta["recent_quality"], strict=True))
+        f.last_mass = np.array(arrays["last_mass"], dtype=float) if arrays["last_mass"].size else None
+        return f
 
 
 def fuse(
@@ -356,137 +701,34 @@ def fuse(
     learning: dict[str, Any] | None = None,
 ) -> Condition:
     """The asset's condition from its records' evidence since ``episode_start_s`` (a baseline learned, or the
-    last maintenance event): Eqs. 111, 113, 114. ``now_s``: the time the degree is read at (default: the
-    newest record's). ``learning``: what the baseline still needs, reported when no record counts yet."""
-    records = [e for e in _sorted_unique(evidence) if e.quality != "bad"]
-    if episode_start_s is not None:
-        records = [e for e in records if e.at_s >= episode_start_s]
-    if not records:
+    last maintenance event): Eqs. 111, 113–116, the :class:`PathFilter` run over the records in time order.
+    ``now_s``: the time the degree is read at (default: the newest record's). ``learning``: what the baseline
+    still needs, reported when no record counts yet."""
+    f = start_filter(evidence, watch_percent, alarm_percent, episode_start_s, now_s)
+    if f is None:
         return Condition(state="learning", quality={"level": "none", "learning": learning or {}})
-    t_first, t_last = records[0].at_s, records[-1].at_s
+    for e in _sorted_unique(evidence):
+        f.add(e)
+    return f.condition(now_s, learning)
+
+
+def start_filter(
+    evidence: Sequence[Evidence],
+    watch_percent: float = 20.0,
+    alarm_percent: float = 50.0,
+    episode_start_s: float | None = None,
+    now_s: float | None = None,
+) -> PathFilter | None:
+    """An empty filter for ``evidence``'s episode (its start, and the onset step its span to ``now_s`` needs), or
+    None when no record counts."""
+    counted = [e for e in evidence if e.quality != "bad" and (episode_start_s is None or e.at_s >= episode_start_s)]
+    if not counted:
+        return None
+    t_first = min(e.at_s for e in counted)
+    t_last = max(e.at_s for e in counted)
     start = episode_start_s if episode_start_s is not None else t_first
     now = max(now_s if now_s is not None else t_last, t_last)
-    # onset grid: from the episode's start to now (later onsets are the healthy path, H)
-    span_days = max((now - start) / DAY_S, ONSET_STEP_DAYS)
-    step = max(ONSET_STEP_DAYS, span_days / ONSET_POINTS_MAX)
-    onsets = start + DAY_S * np.arange(0.0, span_days + 1e-9, step)
-    rates = GROWTH_RATES
-    # prior: onset uniform in time at ONSET_RATE_PER_YEAR (each grid point the step it stands for), rate flat in
-    # log r; the healthy path takes the rest
-    p_onset_per_point = 1.0 - math.exp(-ONSET_RATE_PER_YEAR * step / 365.25)
-    log_prior_path = math.log(p_onset_per_point) - math.log(rates.size)
-    log_prior_h = math.log(max(1.0 - p_onset_per_point * onsets.size, 1e-12))
-    T0, R = np.meshgrid(onsets, rates, indexing="ij")  # (onsets, rates)
-    log_path = np.full(T0.shape, log_prior_path)
-    log_h = log_prior_h
-    channel = _UnexplainedChannel(onsets, start, step)
-    scales, scale_w = reading_scales()
-    state = "normal"
-    since: float | None = None
-    history: list[dict[str, Any]] = []
-    per_step = 1.0 / (DEGREE_GRID[1] - DEGREE_GRID[0])
-    dt_days = (T0 / DAY_S) * R  # r t₀ [%]: d(t) = r t/DAY_S − r t₀/DAY_S
-    every = max(1, math.ceil(len(records) / PATH_POINTS))
-    path: list[tuple[float, float, float, float]] = []
-    # The paths whose onset is still ahead of a record read it at degree 0, as the healthy path does: they are not
-    # kept one by one but as their common value log π + (log_h − log π_H), and are written into log_path as the
-    # records pass their onset (records are in time order). The same sums, in half the work over a history.
-    active = 0
-    for i, e in enumerate(records):
-        # each path's degree at the record, as an index into the record's ℓ̃ on DEGREE_GRID
-        table, margin = record_terms(e, DEGREE_GRID)
-        reached = int(np.searchsorted(onsets, e.at_s, side="right"))
-        if reached > active:
-            log_path[active:reached] = log_prior_path + (log_h - log_prior_h)
-            active = reached
-        idx = np.clip(
-            np.rint((R[:active] * (e.at_s / DAY_S) - dt_days[:active]) * per_step), 0, DEGREE_GRID.size - 1
-        ).astype(np.intp)
-        log_h = log_h + RECORD_WEIGHT * table[0]
-        log_path[:active] += RECORD_WEIGHT * table[idx]
-        ahead = log_prior_path + (log_h - log_prior_h)  # each path not yet begun
-        n_ahead = (onsets.size - active) * rates.size
-        p_unexplained = channel.add(reached, margin >= UNEXPLAINED_MARGIN)
-        top = max(float(log_path[:active].max()) if active else -math.inf, log_h, ahead if n_ahead else -math.inf)
-        read_mass = np.bincount(
-            idx.ravel(), weights=np.exp(log_path[:active] - top).ravel(), minlength=DEGREE_GRID.size
-        )
-        read_mass[0] += math.exp(log_h - top) + n_ahead * math.exp(ahead - top)
-        total = float(read_mass.sum())
-        exceed = {
-            "alarm": _tail_at(read_mass, alarm_percent, scales, scale_w, per_step) / total,
-            "watch": _tail_at(read_mass, watch_percent, scales, scale_w, per_step) / total,
-            "unexplained_change": p_unexplained,
-        }
-        if i % every == 0 or i == len(records) - 1:
-            path.append((e.at_s, *_degree_summary(_true_mass(read_mass, scales, scale_w))))
-        new = _next_state(state, exceed)
-        if new != state:
-            # watch entered from normal on the unexplained change, where the degree alone would not have done it
-            alone = state == "normal" and new == "watch" and exceed["watch"] < ENTER_PROBABILITY
-            reason = "unexplained" if alone else "degree"
-            history.append(
-                {"at": _iso(e.at_s), "from": state, "to": new, "diagnosis_id": e.diagnosis_id, "reason": reason}
-            )
-            if state == "normal":
-                since = e.at_s
-            state = new
-    log_path[active:] = log_prior_path + (log_h - log_prior_h)
-    # the degree now, its posterior and what follows from the paths
-    degree_now = np.minimum(np.maximum(R * (now - T0) / DAY_S, 0.0), 100.0)
-    norm = float(np.logaddexp(log_h, special.logsumexp(log_path)))
-    w_path = np.exp(log_path - norm)
-    w_h = math.exp(log_h - norm)
-    read = np.zeros(DEGREE_GRID.size)
-    idx = np.clip(np.rint(degree_now * per_step).astype(int), 0, DEGREE_GRID.size - 1)
-    np.add.at(read, idx.ravel(), w_path.ravel())
-    read[0] += w_h
-    exceed_now = {
-        "watch": _tail_at(read, watch_percent, scales, scale_w, per_step),
-        "alarm": _tail_at(read, alarm_percent, scales, scale_w, per_step),
-    }
-    post = _true_mass(read, scales, scale_w)
-    post = post / post.sum()
-    cdf = np.cumsum(post)
-    median = float(DEGREE_GRID[min(int(np.searchsorted(cdf, 0.5)), DEGREE_GRID.size - 1)])
-    interval = _hdi(DEGREE_GRID, post, INTERVAL_PROBABILITY)
-    loose = degree_now > 0
-    p_loose = float(w_path[loose].sum())
-    out = Condition(
-        state=state,
-        degree_percent=median,
-        interval_percent=interval,
-        looseness_probability=p_loose,
-        unexplained_change_probability=p_unexplained,
-        exceedance=exceed_now,
-        since=since if state != "normal" else None,
-        records=len(records),
-        first_at=t_first,
-        last_at=t_last,
-        episode_start=start,
-        history=history,
-        path=path,
-        posterior=post,
-    )
-    if p_loose >= 0.5:
-        wl = w_path[loose]
-        # over the reading scales (Eq. 116): the true growth is r / s, and the true degree reaches the alarm when
-        # the read one reaches s × alarm, at t₀ + s alarm / r
-        read_alarm = alarm_percent * scales[None, :]
-        wk = (wl[:, None] * scale_w[None, :]).ravel()
-        growth = (R[loose][:, None] * 30.0 / scales[None, :]).ravel()
-        q = _quantiles(growth, wk, (0.05, 0.5, 0.95))
-        out.growth_percent_per_30d = q[1]
-        out.growth_interval_percent_per_30d = (q[0], q[2])
-        out.onset_at = _quantiles(T0[loose], wl, (0.5,))[0]
-        below = (degree_now[loose][:, None] < read_alarm).ravel()
-        if exceed_now["alarm"] < 0.5 and wk[below].sum() > 0:
-            t_alarm = (T0[loose][:, None] + read_alarm / R[loose][:, None] * DAY_S).ravel()
-            qa = _quantiles(t_alarm[below], wk[below], (0.05, 0.5, 0.95))
-            out.projected_alarm_at = qa[1]
-            out.projected_alarm_interval = (qa[0], qa[2])
-    out.quality = evidence_quality(records, now)
-    return out
+    return PathFilter(start, onset_step_days((now - start) / DAY_S), watch_percent, alarm_percent)
 
 
 def _degree_summary(mass: np.ndarray) -> tuple[float, float, float]:
@@ -513,10 +755,11 @@ EVIDENCE_RECORDS_GOOD = 10
 EVIDENCE_WINDOW_DAYS = 7.0
 
 
-def evidence_quality(records: Sequence[Evidence], now: float) -> dict[str, Any]:
-    """How much the condition rests on: records in the last week, and how many of them were of good quality."""
-    recent = [e for e in records if e.at_s >= now - EVIDENCE_WINDOW_DAYS * DAY_S]
-    good = sum(1 for e in recent if e.quality == "good")
+def evidence_quality(recent: Sequence[tuple[float, str]], now: float) -> dict[str, Any]:
+    """How much the condition rests on: records in the last week, and how many of them were of good quality;
+    ``recent``: (time [s since the epoch], quality) of the records counted, at least those of the last week."""
+    recent = [r for r in recent if r[0] >= now - EVIDENCE_WINDOW_DAYS * DAY_S]
+    good = sum(1 for _, q in recent if q == "good")
     reasons = []
     if len(recent) < EVIDENCE_RECORDS_GOOD:
         reasons.append("few_recent_records")

@@ -34,6 +34,7 @@ TABLES = {
     "rate_buckets",
     "asset_events",
     "condition_evidence",
+    "condition_filters",
     "webhooks",
     "notifications",
     "webhook_deliveries",

@@ -238,3 +238,67 @@ def test_the_reading_scale_leaves_a_healthy_turbine_healthy(monkeypatch):
     monkeypatch.setattr(c, "READING_SCALE_SIGMA", 0.25)
     cond = c.fuse(_stream(365.0, _path(1e9, 0.0), 1))
     assert cond.state == "normal" and cond.history == [] and cond.degree_percent == 0.0
+
+
+def _same(a: c.Condition, b: c.Condition) -> None:
+    """Two conditions equal to the last digit: the answer, and the posterior behind it."""
+    assert a.as_dict() == b.as_dict()
+    assert a.history == b.history
+    assert np.array_equal(a.posterior, b.posterior)
+
+
+@pytest.mark.parametrize("kept_after", [1, 37, 400, 719])
+def test_a_filter_kept_and_given_the_rest_gives_what_the_whole_history_gives(kept_after):
+    """The service keeps an asset's filter between records (its stored form: no pickle) and gives it only the new
+    ones: after any number of records, kept, read back and given the rest, it answers what fusing the whole
+    history answers, to the last digit, the unexplained channel and the state's history included."""
+    records = _stream(90.0, _path(40.0, 1.5), 33)
+    for j in range(0, len(records), 9):
+        records[j] = _unexplained(records[j].at_s / DAY, j)
+    whole = c.fuse(records)
+    f = c.start_filter(records)
+    for e in records[:kept_after]:
+        f.add(e)
+    kept = f.to_bytes()
+    g = c.PathFilter.from_bytes(kept)
+    for e in records[kept_after:]:
+        g.add(e)
+    _same(g.condition(), whole)
+    assert whole.state == "alarm" and [h["to"] for h in whole.history] == ["watch", "alarm"]
+
+
+def test_a_filter_takes_records_in_order_and_refuses_another_constants_form(monkeypatch):
+    """A record at or before the newest one given is refused (the service then fuses the whole history again),
+    and so is a kept filter read under other constants or damaged."""
+    records = _stream(10.0, _path(1e9, 0.0), 34)
+    f = c.start_filter(records)
+    for e in records[:20]:
+        f.add(e)
+    with pytest.raises(ValueError, match="in order"):
+        f.add(records[5])
+    kept = f.to_bytes()
+    with pytest.raises(ValueError, match="damaged|not a kept filter"):
+        c.PathFilter.from_bytes(kept[: len(kept) // 2])
+    monkeypatch.setattr(c, "UNEXPLAINED_MARGIN", 12.0)
+    with pytest.raises(ValueError, match="other constants"):
+        c.PathFilter.from_bytes(kept)
+
+
+def test_no_record_s_state_depends_on_the_records_after_it():
+    """The state after a record is what was known then: the history of the first 100 days is the same whether the
+    history ends there or goes on to day 120 (the onset grid ends at each record, Eq. 113)."""
+    records = _stream(120.0, _path(50.0, 0.5), 35)
+    upto = [e for e in records if e.at_s < 100.0 * DAY]
+    short, long = c.fuse(upto), c.fuse(records)
+    assert short.history and long.history[: len(short.history)] == short.history
+    assert short.as_dict()["path"][0] == long.as_dict()["path"][0]
+
+
+def test_the_onset_step_doubles_when_an_episode_outgrows_its_points():
+    """Half a day for up to 1000 days, then a day, then two: never more than ONSET_POINTS_MAX onsets."""
+    assert c.onset_step_days(0.0) == c.onset_step_days(1000.0) == 0.5
+    assert c.onset_step_days(1000.5) == c.onset_step_days(2000.0) == 1.0
+    assert c.onset_step_days(2001.0) == 2.0
+    records = _stream(12.0, _path(1e9, 0.0), 36, per_day=2)
+    f = c.start_filter(records)
+    assert f.step == 0.5 and f.reached(records[-1].at_s) == 24

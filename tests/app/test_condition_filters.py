@@ -1,0 +1,214 @@
+"""An asset's kept condition filter (app/persistence/conditions.py, ``condition_filters``): a record arriving after
+the newest one costs one step of the filter, and the condition stays what fusing the whole history gives, to the
+last digit, on SQLite and PostgreSQL; whatever changes what the filter took (a record out of order, a
+re-analysis of an old record, a maintenance event, evidence removed behind the service's back) has it rebuilt.
+
+The diagnoses are written as the service writes them (rows through the sessions that keep the fleet table and
+the evidence in step), with results carrying synthetic readings of change (tests/diagnosis/test_condition.py's):
+the filter's arithmetic is tested there; here, when it is kept, used and dropped.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+
+import numpy as np
+import pytest
+from sqlalchemy import delete, select
+
+from app.persistence import conditions
+from app.persistence.db import (
+    AssetEventRow,
+    AssetRow,
+    BaselineRow,
+    ConditionEvidenceRow,
+    ConditionFilterRow,
+    DiagnosisRow,
+    RecordRow,
+    make_engine,
+    migrate,
+)
+from app.persistence.sessions import make_sessionmaker
+from model.diagnosis import condition as cond
+
+GRID = np.arange(0.0, 100.0 + 1e-9, 0.5)
+EPOCH = dt.datetime(2026, 6, 1, tzinfo=dt.UTC)
+ASSET = "WTG-F1"
+REFERENCE = "s+0p4:ref"
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def sessions(request, tmp_path, monkeypatch):
+    """Sessions on a migrated database with the asset's baseline; its one class's reference patched in (the
+    readings are synthetic, so no class baseline of the model stands behind them)."""
+    if request.param == "postgresql":
+        url = request.getfixturevalue("fresh_postgres_url")
+    else:
+        url = f"sqlite:///{tmp_path}/filters.db"
+    migrate(url)
+    engine = make_engine(url)
+    monkeypatch.setattr(conditions, "class_windows", lambda session, baseline: {"s+0p4": (REFERENCE, -np.inf)})
+    factory = make_sessionmaker(engine)
+    with factory() as s:
+        s.add(RecordRow(sha256="0" * 64, size_bytes=1))
+        s.add(
+            BaselineRow(
+                id="bl", asset_id=ASSET, created_by="t", gearbox_hash="x", selection={}, classes={}, diagnosis_ids=[]
+            )
+        )
+        s.commit()
+    yield factory
+    engine.dispose()
+
+
+def _result(centre: float, unexplained: float = -6.0) -> dict:
+    log = -0.5 * ((GRID - centre) / 12.0) ** 2
+    return {
+        "severity": {
+            "quality": {"level": "good"},
+            "baseline": {
+                "covered": True,
+                "baseline_id": "bl",
+                "operating_class": "s+0p4",
+                "reference": REFERENCE,
+                "likelihood": {"degree_percent": GRID.tolist(), "log": log.tolist(), "unexplained_log": unexplained},
+            },
+        }
+    }
+
+
+def _post(sessions, i: int, day: float, centre: float) -> None:
+    """One done diagnosis in its own transaction, as a job finishing writes it."""
+    with sessions() as s:
+        s.add(
+            DiagnosisRow(
+                id=f"d{i:05d}",
+                asset_id=ASSET,
+                measured_at=EPOCH + dt.timedelta(days=day),
+                status="done",
+                record_sha256="0" * 64,
+                record_info={},
+                request_metadata={},
+                result=_result(centre),
+                dedup_key=f"k{i:05d}",
+                idempotency_owner="t",
+                owner="t",
+            )
+        )
+        s.commit()
+
+
+def _stored(sessions) -> dict:
+    with sessions() as s:
+        return s.scalar(select(AssetRow.condition).where(AssetRow.asset_id == ASSET))
+
+
+def _whole(sessions) -> dict:
+    """The condition fused from every record, no filter kept (a read after the table is emptied)."""
+    with sessions() as s:
+        kept = s.execute(select(ConditionFilterRow)).scalars().all()
+        s.execute(delete(ConditionFilterRow))
+        doc = conditions.compute(s, ASSET)
+        s.rollback()
+        assert len(kept) <= 1
+    return doc
+
+
+def _filter(sessions) -> ConditionFilterRow | None:
+    with sessions() as s:
+        return s.scalar(select(ConditionFilterRow).where(ConditionFilterRow.asset_id == ASSET))
+
+
+def _centre(day: float) -> float:
+    """A fit loose from day 6 at 3 %/day, read with a spread of 12 points (seeded by the day)."""
+    true = 0.0 if day < 6.0 else 3.0 * (day - 6.0)
+    return true + np.random.default_rng(int(day * 100)).normal(0.0, 12.0)
+
+
+def test_a_kept_filter_gives_the_whole_history_s_condition_and_is_rebuilt_when_its_records_change(
+    sessions, monkeypatch
+):
+    built = []
+    start_filter = cond.start_filter
+    monkeypatch.setattr(cond, "start_filter", lambda *a, **k: built.append(1) or start_filter(*a, **k))
+    days = np.arange(0.0, 14.0, 0.25)
+    for i, day in enumerate(days):
+        before = len(built)
+        _post(sessions, i, float(day), _centre(float(day)))
+        # only the first record's recompute fuses from nothing; every later one steps the kept filter
+        assert len(built) - before == (1 if i == 0 else 0), i
+        if i in (0, 15, 16, 40, len(days) - 1):
+            # each recompute stepped a kept filter (written when it had taken 16 records since it was kept)
+            assert _stored(sessions) == _whole(sessions)
+    kept = _filter(sessions)
+    assert kept is not None and kept.rows <= len(days) and kept.rows > len(days) - conditions.KEEP_EVERY_RECORDS
+    stepped = _stored(sessions)
+    assert stepped["records"] == len(days) and stepped["state"] == "watch"
+
+    # a record that arrives out of order (before the filter's newest): the filter goes, the condition is the
+    # whole history's again, and a filter is kept anew
+    before = len(built)
+    _post(sessions, 900, 3.1, 80.0)
+    assert len(built) - before == 1
+    assert _stored(sessions) == _whole(sessions) and _stored(sessions)["records"] == len(days) + 1
+    again = _filter(sessions)
+    assert again is not None and again.rows == len(days) + 1
+
+    # a re-analysis of an old record changes what the filter took
+    with sessions() as s:
+        row = s.get(DiagnosisRow, "d00002")
+        row.result = _result(95.0, unexplained=40.0)
+        s.commit()
+    assert _stored(sessions) == _whole(sessions)
+    assert _stored(sessions)["looseness_probability"] != stepped["looseness_probability"]
+
+    # evidence removed behind the service's back: the kept filter's count no longer matches, so a read fuses anew
+    with sessions() as s:
+        s.execute(delete(ConditionEvidenceRow).where(ConditionEvidenceRow.diagnosis_id == "d00010"))
+        s.commit()
+        read = conditions.compute(s, ASSET)
+    assert read == _whole(sessions) and read["records"] == len(days)
+
+    # a maintenance event begins a new episode: the filter built for the old one is not used
+    with sessions() as s:
+        s.add(
+            AssetEventRow(
+                id="ev1", asset_id=ASSET, type="maintenance", at=EPOCH + dt.timedelta(days=12.0), created_by="t"
+            )
+        )
+        s.commit()
+    _post(sessions, 901, 14.5, 0.0)
+    after = _stored(sessions)
+    assert after == _whole(sessions) and after["records"] == int(np.sum(days >= 12.0)) + 1
+
+
+def test_the_filter_follows_constants_it_was_not_built_under(sessions, monkeypatch):
+    """A filter kept under other constants of the model (a release that changed one) is not read: the condition
+    is fused from the history again under the new ones."""
+    for i, day in enumerate(np.arange(0.0, 5.0, 0.25)):
+        _post(sessions, i, float(day), 0.0)
+    assert _filter(sessions) is not None
+    monkeypatch.setattr(cond, "UNEXPLAINED_MARGIN", 3.0)
+    _post(sessions, 500, 5.5, 0.0)
+    assert _stored(sessions) == _whole(sessions)
+    with sessions() as s:
+        assert s.get(ConditionFilterRow, ASSET).key == conditions.filter_key(
+            "bl", {"s+0p4": (REFERENCE, -np.inf)}, None
+        )
+
+
+def test_an_episode_that_outgrows_the_filter_s_onset_grid_is_fused_again_on_a_coarser_one(sessions, monkeypatch):
+    """A record every ten days: past 1000 days the onset grid's step doubles (model/diagnosis/condition.py
+    onset_step_days), so the kept filter, built on half-day onsets, is not stepped but rebuilt on one-day ones."""
+    built = []
+    start_filter = cond.start_filter
+    monkeypatch.setattr(cond, "start_filter", lambda *a, **k: built.append(1) or start_filter(*a, **k))
+    days = np.arange(0.0, 1000.0, 10.0)
+    for i, day in enumerate(days):
+        _post(sessions, i, float(day), 0.0)
+    assert len(built) == 1 and _filter(sessions) is not None
+    _post(sessions, len(days), 1005.0, 0.0)
+    assert len(built) == 2
+    assert _stored(sessions) == _whole(sessions)
+    with sessions() as s:
+        assert cond.PathFilter.from_bytes(s.get(ConditionFilterRow, ASSET).state).step == 1.0
