@@ -10,9 +10,10 @@ SQLite database:
 
 - *fuse*: the condition fused from the n records in memory (model/diagnosis/condition.py), from nothing;
 - *recompute*: the service's compute() from the evidence rows with no kept filter (reading them and fusing);
-- *step*: the service's compute() for record n + 1 with the asset's filter kept after record n (reading the
-  kept filter, checking it, reading the new row and stepping the filter once), and *step, 15 behind*: with the
-  filter kept 15 records back, the most it lags (``KEEP_EVERY_RECORDS``); and the kept filter's size.
+- *step*: the service's compute() and commit for each of the 32 records after the n, one transaction each, as
+  diagnoses write them (reading the kept filter, checking it, reading the rows after it, stepping the filter
+  through them, and every ``KEEP_EVERY_RECORDS`` writing it again): their mean and their most; and the kept
+  filter's size.
 
 A tree without kept filters (before 2026-12-25) has no step: its cost per record is its recompute.
 """
@@ -28,6 +29,8 @@ import time
 import numpy as np
 
 EPOCH_S = 1.7e9
+#: records stepped after the history, one transaction each
+AFTER = 32
 
 
 def _evidence(n: int) -> list:
@@ -63,7 +66,7 @@ def main() -> int:
     print(" kept [MB] |")
     print("|---|---|---|---|---|---|---|")
     for n in args.sizes:
-        ev = _evidence(n + 16)
+        ev = _evidence(n + AFTER)
         fuse = min(_timed(lambda ev=ev, n=n: c.fuse(ev[:n])) for _ in range(args.repeat))
         runs = [_service(ev, n, stepping) for _ in range(args.repeat)]
         recompute = min(r[0] for r in runs)
@@ -100,9 +103,10 @@ def _row(e) -> dict:
 
 def _service(evidence: list, n: int, stepping: bool) -> tuple[float, float, float, int]:
     """The first ``n`` records as evidence rows of one asset under a hand-set baseline: compute() from nothing;
-    then (``stepping``) record n + 1 after a filter kept at n, and record n + 1 after one kept at n − 15. Returns
-    the three times [s] and the kept filter's size [bytes]."""
-    from sqlalchemy import delete, select
+    then (``stepping``) the next AFTER records one by one, each in its own transaction as a diagnosis writes it
+    (the filter stepped, and kept again every ``KEEP_EVERY_RECORDS``). Returns the recompute's time, the mean and
+    the most of the steps' [s] and the kept filter's size [bytes]."""
+    from sqlalchemy import select
     from sqlalchemy.orm import sessionmaker
 
     from app.persistence import conditions
@@ -124,51 +128,31 @@ def _service(evidence: list, n: int, stepping: bool) -> tuple[float, float, floa
                         diagnosis_ids=[],
                     )
                 )  # fmt: skip
-                s.execute(ConditionEvidenceRow.__table__.insert(), [_row(e) for e in evidence[: n - 15]])
+                s.execute(ConditionEvidenceRow.__table__.insert(), [_row(e) for e in evidence[:n]])
                 s.commit()
-            step = behind = 0.0
-            size = 0
-            if stepping:
-                from app.persistence.db import ConditionFilterRow
-
-                with sessions() as s:
-                    conditions.compute(s, "A", keep=True)  # kept at n − 15
-                    s.execute(ConditionEvidenceRow.__table__.insert(), [_row(e) for e in evidence[n - 15 : n + 1]])
-                    s.commit()
-                with sessions() as s:
-                    t = time.perf_counter()
-                    conditions.compute(s, "A", keep=False)
-                    behind = time.perf_counter() - t
-                with sessions() as s:
-                    s.execute(
-                        delete(ConditionEvidenceRow).where(
-                            ConditionEvidenceRow.diagnosis_id == evidence[n].diagnosis_id
-                        )
-                    )
-                    s.execute(delete(ConditionFilterRow))
-                    s.commit()
-            else:
-                with sessions() as s:
-                    s.execute(ConditionEvidenceRow.__table__.insert(), [_row(e) for e in evidence[n - 15 : n]])
-                    s.commit()
             with sessions() as s:
                 t = time.perf_counter()
                 conditions.compute(s, "A", **({"keep": True} if stepping else {}))  # from nothing; kept at n
                 recompute = time.perf_counter() - t
                 s.commit()
+            steps = []
+            size = 0
             if stepping:
+                from app.persistence.db import ConditionFilterRow
+
                 with sessions() as s:
                     size = len(s.scalar(select(ConditionFilterRow.state)))
-                    s.execute(ConditionEvidenceRow.__table__.insert(), [_row(evidence[n])])
-                    s.commit()
-                with sessions() as s:
-                    t = time.perf_counter()
-                    conditions.compute(s, "A", keep=True)
-                    step = time.perf_counter() - t
+                for e in evidence[n : n + AFTER]:
+                    with sessions() as s:
+                        s.execute(ConditionEvidenceRow.__table__.insert(), [_row(e)])
+                        t = time.perf_counter()
+                        conditions.compute(s, "A", keep=True)
+                        s.commit()
+                        steps.append(time.perf_counter() - t)
             engine.dispose()
     finally:
         conditions.class_windows = original
-    return recompute, step, behind, size
+    return recompute, float(np.mean(steps)) if steps else 0.0, max(steps, default=0.0), size
 
 
 if __name__ == "__main__":

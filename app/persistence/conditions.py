@@ -55,7 +55,7 @@ _CONDITIONS = "planetscope.conditions"
 _FILTERS = "planetscope.condition_filters"
 #: a kept filter is written again once this many records have been given to it since it was kept: the records
 #: after it are read and stepped through at each recompute, and a year's filter is some 0.6 MB to write
-KEEP_EVERY_RECORDS = 16
+KEEP_EVERY_RECORDS = 8
 
 
 def evidence_values(row: DiagnosisRow) -> dict[str, Any] | None:

@@ -287,7 +287,11 @@ class ConditionEvidenceRow(Base):
     degree_step: Mapped[float] = mapped_column(Float)
     log_likelihood: Mapped[list] = mapped_column(JSON)
     unexplained_log: Mapped[float] = mapped_column(Float)
-    __table_args__ = (Index("ix_condition_evidence_asset", "asset_id", "measured_at"),)
+    __table_args__ = (
+        Index("ix_condition_evidence_asset", "asset_id", "measured_at"),
+        # covers the count of the rows that count (app.persistence.conditions): a kept filter's check
+        Index("ix_condition_evidence_class", "asset_id", "reference", "operating_class", "measured_at"),
+    )
 
 
 class ConditionFilterRow(Base):

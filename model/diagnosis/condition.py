@@ -356,6 +356,9 @@ def _hdi(grid: np.ndarray, mass: np.ndarray, probability: float) -> tuple[float,
     return float(grid[keep].min()), float(grid[keep].max())
 
 
+#: Paths lighter than this share of the mean path weight are left out of the growth's, onset's and projected alarm's
+#: quantiles (together under 1e-16 of the whole: below the rounding of its sum)
+QUANTILE_NEGLIGIBLE = 1e-16
 #: Above four times this many values, a weighted quantile is found in this many equal-width buckets of value, and
 #: only the bucket it falls in is sorted (the paths' projected alarm dates are some half a million a year)
 QUANTILE_BUCKETS = 1024
@@ -603,19 +606,23 @@ class PathFilter:
             posterior=post,
         )
         if p_loose >= 0.5:
-            wl = w_path[loose]
+            wl, t0, r, d_now = w_path[loose], T0[loose], R[loose], degree_now[loose]
+            # the quantiles below leave out the paths that weigh less than 1e-16 of the mean: all of them together
+            # less than 1e-16 of the whole, under the rounding of its sum, and most of the paths after a few weeks
+            kept = wl >= QUANTILE_NEGLIGIBLE * float(wl.sum()) / wl.size
+            wl, t0, r, d_now = wl[kept], t0[kept], r[kept], d_now[kept]
             # over the reading scales (Eq. 116): the true growth is r / s, and the true degree reaches the alarm
             # when the read one reaches s × alarm, at t₀ + s alarm / r
             read_alarm = self.alarm * scales[None, :]
             wk = (wl[:, None] * scale_w[None, :]).ravel()
-            growth = (R[loose][:, None] * 30.0 / scales[None, :]).ravel()
+            growth = (r[:, None] * 30.0 / scales[None, :]).ravel()
             q = _quantiles(growth, wk, (0.05, 0.5, 0.95))
             out.growth_percent_per_30d = q[1]
             out.growth_interval_percent_per_30d = (q[0], q[2])
-            out.onset_at = _quantiles(T0[loose], wl, (0.5,))[0]
-            below = (degree_now[loose][:, None] < read_alarm).ravel()
+            out.onset_at = _quantiles(t0, wl, (0.5,))[0]
+            below = (d_now[:, None] < read_alarm).ravel()
             if exceed_now["alarm"] < 0.5 and wk[below].sum() > 0:
-                t_alarm = (T0[loose][:, None] + read_alarm / R[loose][:, None] * DAY_S).ravel()
+                t_alarm = (t0[:, None] + read_alarm / r[:, None] * DAY_S).ravel()
                 qa = _quantiles(t_alarm[below], wk[below], (0.05, 0.5, 0.95))
                 out.projected_alarm_at = qa[1]
                 out.projected_alarm_interval = (qa[0], qa[2])

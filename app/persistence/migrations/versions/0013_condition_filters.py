@@ -1,6 +1,7 @@
 """An asset's condition filter kept between its records (condition_filters), so that a new record costs one step
 of the filter instead of the whole history. Derived: empty after the upgrade, each asset's filled at its next
-condition recompute.
+condition recompute; and an index that covers the count of an asset's evidence rows that count (a kept filter's
+check).
 
 Revision ID: 0013
 Revises: 0012
@@ -30,7 +31,14 @@ def upgrade() -> None:
         sa.Column("updated_at", sa.DateTime(), nullable=False),
         sa.PrimaryKeyConstraint("asset_id"),
     )
+    op.create_index(
+        "ix_condition_evidence_class",
+        "condition_evidence",
+        ["asset_id", "reference", "operating_class", "measured_at"],
+        unique=False,
+    )
 
 
 def downgrade() -> None:
+    op.drop_index("ix_condition_evidence_class", table_name="condition_evidence")
     op.drop_table("condition_filters")
