@@ -14,10 +14,76 @@ when it was one file.
 from __future__ import annotations
 
 import hashlib
+import sys
 from pathlib import Path
 from typing import Any
 
-from numba.core.dispatcher import Dispatcher
+
+def load_blas_alone() -> bool:
+    """Load scipy's BLAS capsules (``scipy.linalg.cython_blas``) on their own, before numba looks for them, unless
+    ``scipy.linalg`` is loaded already; whether they were.
+
+    At its first dispatch, even of machine code loaded from its cache, numba checks that a BLAS is there for
+    ``np.dot`` (``numba.np.arraymath`` imports ``scipy.linalg.cython_blas``). That import runs the whole
+    ``scipy.linalg`` package first: 0.23 s of the 1.2 s `planetscope simulate` takes, for a kernel that calls no
+    BLAS. The extension module needs nothing of its package, so it is loaded here as the import system loads it,
+    from the same file under the same name, and a later ``import scipy.linalg`` finds it and uses it. Anything
+    unexpected leaves the import to numba as before."""
+    name = "scipy.linalg.cython_blas"
+    if "scipy.linalg" in sys.modules or name in sys.modules:
+        return False
+    try:
+        import importlib.machinery
+        import importlib.util
+
+        package = importlib.util.find_spec("scipy.linalg")  # imports scipy, not scipy.linalg
+        locations = package.submodule_search_locations if package is not None else None
+        spec = importlib.machinery.PathFinder.find_spec(name, locations)
+        if spec is None or not isinstance(spec.loader, importlib.machinery.ExtensionFileLoader):
+            return False
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except BaseException:
+            del sys.modules[name]
+            raise
+    except Exception:  # noqa: BLE001 - any surprise: numba imports it the usual way
+        return False
+    sys.meta_path.insert(0, _AttachToPackage("scipy.linalg", "cython_blas", module))
+    return True
+
+
+class _AttachToPackage:
+    """A one-shot import hook: when ``package`` is imported, its submodule loaded before it (``name``) is set as
+    its attribute, as the import system does when it loads a submodule after its package."""
+
+    def __init__(self, package: str, name: str, module: Any) -> None:
+        self.package, self.name, self.module = package, name, module
+
+    def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> Any:
+        if fullname != self.package:
+            return None
+        sys.meta_path.remove(self)
+        import importlib.util
+
+        spec = importlib.util.find_spec(fullname)
+        loader = spec.loader if spec is not None else None
+        if loader is None or not hasattr(loader, "exec_module"):
+            return spec
+        run = loader.exec_module
+
+        def exec_module(package_module: Any) -> None:
+            run(package_module)
+            setattr(package_module, self.name, self.module)
+
+        loader.exec_module = exec_module  # type: ignore[method-assign,assignment]
+        return spec
+
+
+load_blas_alone()
+
+from numba.core.dispatcher import Dispatcher  # noqa: E402 - after the BLAS capsules, for numba's check
 
 #: LLVM fast-math flags for the force loop: contraction to FMA and reassociation
 #: (results move by ~1e-13 relative); not nnan/ninf, so a NaN stays a NaN.

@@ -63,3 +63,22 @@ def test_names_of_the_package_resolve():
 
     for name in model.__all__:
         assert getattr(model, name) is not None, name
+
+
+def test_a_kept_static_solution_and_cached_kernel_load_no_scipy_linalg(tmp_path):
+    """numba's first dispatch checks for BLAS by importing ``scipy.linalg.cython_blas``: the kernel's modules
+    load that extension on its own (model/physics/compiling.py), so a simulation whose static solution is kept
+    runs without the ``scipy.linalg`` package, and the package imported afterwards takes the same extension."""
+    env = {"PLANETSCOPE_STATIC_CACHE": str(tmp_path)}
+    run = "from model import simulate\nsimulate(faults={1: 40.0}, duration_s=0.01, settle_s=0.0)"
+    _modules_after(run, env)  # the static solution kept
+    modules = _modules_after(run, env)
+    assert "scipy.linalg.cython_blas" in modules and "scipy.linalg" not in modules
+    after = run + (
+        "\nimport scipy.linalg, numpy as np, numba, sys\n"
+        "assert scipy.linalg.cython_blas is sys.modules['scipy.linalg.cython_blas']\n"
+        "assert np.allclose(scipy.linalg.solve(np.eye(3) * 2.0, np.ones(3)), 0.5)\n"
+        "dot = numba.njit(lambda a, b: np.dot(a, b))\n"
+        "assert dot(np.ones(4), np.arange(4.0)) == 6.0\n"
+    )
+    assert "scipy.linalg" in _modules_after(after, env)
