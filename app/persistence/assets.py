@@ -158,7 +158,14 @@ def rebuild_assets(sessions: Any) -> dict[str, int]:
     """Recompute the ``assets`` row of every asset from its diagnoses (``planetscope fleet refresh``): after a
     rolling upgrade, when nodes still on a code before the fleet table wrote diagnoses without refreshing it, or
     after diagnoses were written by hand. One transaction per :data:`REFRESH_CHUNK` assets; rows of assets that
-    have no diagnosis left go. ``assets``: how many had diagnoses; ``removed``: rows that went."""
+    have no diagnosis left go. Every kept condition filter goes too (``condition_filters``): a node on a code
+    before them, or a hand, may have changed evidence without dropping them, so each asset's next record fuses
+    its history again. ``assets``: how many had diagnoses; ``removed``: rows that went."""
+    from app.persistence.db import ConditionFilterRow
+
+    with sessions() as session:
+        session.execute(delete(ConditionFilterRow))
+        session.commit()
     with sessions() as session:
         ids = set(session.scalars(select(DiagnosisRow.asset_id).distinct()))
         stale = set(session.scalars(select(AssetRow.asset_id))) - ids

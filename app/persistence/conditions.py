@@ -25,6 +25,7 @@ asset's current baseline (a hand-set one), in an operating class the baseline co
 from __future__ import annotations
 
 import datetime as dt
+import logging
 import math
 from collections.abc import Iterable
 from typing import Any
@@ -53,6 +54,7 @@ CONDITION_RANK: dict[str, int] = {"alarm": 4, "watch": 3, "normal": 2, "learning
 _EVIDENCE = "planetscope.evidence"
 _CONDITIONS = "planetscope.conditions"
 _FILTERS = "planetscope.condition_filters"
+log = logging.getLogger("planetscope.conditions")
 #: a kept filter is written again once this many records have been given to it since it was kept: the records
 #: after it are read and stepped through at each recompute, and a year's filter is some 0.6 MB to write
 KEEP_EVERY_RECORDS = 8
@@ -125,15 +127,15 @@ def write_noted(session: Session) -> set[str]:
     assets = session.info.pop(_CONDITIONS, None) or set()
     if evidence:
         ids = list(evidence)
+        # the rows replaced or removed, as the delete found them
         touched = [
             (str(a), t)
             for a, t in session.execute(
-                select(ConditionEvidenceRow.asset_id, ConditionEvidenceRow.measured_at).where(
-                    ConditionEvidenceRow.diagnosis_id.in_(ids)
-                )
+                delete(ConditionEvidenceRow)
+                .where(ConditionEvidenceRow.diagnosis_id.in_(ids))
+                .returning(ConditionEvidenceRow.asset_id, ConditionEvidenceRow.measured_at)
             )
         ]
-        session.execute(delete(ConditionEvidenceRow).where(ConditionEvidenceRow.diagnosis_id.in_(ids)))
         rows = [v for v in (evidence_values(r) for r in evidence.values() if r is not None) if v is not None]
         if rows:
             session.execute(insert(ConditionEvidenceRow), rows)
@@ -239,7 +241,8 @@ def _kept_filter(
         return None
     try:
         kept = cond.PathFilter.from_bytes(row.state)
-    except ValueError:
+    except ValueError as exc:
+        log.info("asset %s: its kept condition filter is not used (%s); fusing its history again", asset_id, exc)
         return None
     if kept.last_key is None or kept.last_key[0] != row.last_at:
         return None
@@ -286,7 +289,8 @@ def compute(session: Session, asset_id: str, keep: bool = False) -> dict[str, An
         ]
         evidence = sorted(_evidence(rows), key=lambda e: (e.at_s, e.diagnosis_id))
         taken = kept_row.rows
-        if evidence and cond.onset_step_days((evidence[-1].at_s - filt.start) / cond.DAY_S) != filt.step:
+        counted = [e for e in evidence if e.quality != "bad"]
+        if counted and cond.onset_step_days((counted[-1].at_s - filt.start) / cond.DAY_S) != filt.step:
             filt = None  # the episode has outgrown the filter's onset grid: a coarser one, from the start
     fresh = filt is None
     if fresh:

@@ -401,8 +401,9 @@ def onset_step_days(span_days: float) -> float:
 
 
 def fingerprint() -> str:
-    """The constants a filter's sums depend on: a kept filter (:meth:`PathFilter.to_bytes`) is read back only
-    under the same ones."""
+    """The constants and the code a filter's sums depend on: a kept filter (:meth:`PathFilter.to_bytes`) is read
+    back only under the same ones (this module's source among them, so that a release that changes how a record
+    is weighed fuses each history again once)."""
     import hashlib
 
     parts = (
@@ -424,9 +425,23 @@ def fingerprint() -> str:
         ONSET_STEP_DAYS,
         ONSET_POINTS_MAX,
         PATH_POINTS,
-        DEGREE_GRID.size,
+        DEGREE_GRID.tobytes().hex(),
+        EVIDENCE_WINDOW_DAYS,
+        QUANTILE_NEGLIGIBLE,
+        _SOURCE_DIGEST,
     )
     return hashlib.sha256(repr(parts).encode()).hexdigest()[:32]
+
+
+def _source_digest() -> str:
+    import hashlib
+    from pathlib import Path
+
+    return hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+
+
+#: This module's source: a filter kept by another version of the code is not read back
+_SOURCE_DIGEST = _source_digest()
 
 
 class PathFilter:
@@ -664,20 +679,42 @@ class PathFilter:
 
     @classmethod
     def from_bytes(cls, data: bytes) -> PathFilter:
-        """A filter kept by :meth:`to_bytes`; ValueError when it was kept under other constants or is damaged."""
+        """A filter kept by :meth:`to_bytes`; ValueError when it was kept under other constants or code, or is
+        damaged in any way (whatever the decoding raised, or arrays of the wrong shapes)."""
         import io
         import json
-        import zipfile
 
         try:
             with np.load(io.BytesIO(data), allow_pickle=False) as z:
                 meta = json.loads(str(z["meta"]))
                 s = z["scalars"]
                 arrays = {k: z[k] for k in ("log_path", "channel", "path", "recent_at", "last_mass")}
-        except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:  # zip, member or JSON damage
+            if not isinstance(meta, dict):
+                raise TypeError("its description is not an object")
+        except Exception as exc:  # noqa: BLE001 - any damage of the stored form is the caller's ValueError
             raise ValueError(f"not a kept filter: {exc}") from exc
         if meta.get("fingerprint") != fingerprint():
-            raise ValueError("the filter was kept under other constants")
+            raise ValueError("the filter was kept under other constants or code")
+        try:
+            return cls._from_parts(meta, s, arrays)
+        except Exception as exc:  # noqa: BLE001
+            raise ValueError(f"not a kept filter: {exc}") from exc
+
+    @classmethod
+    def _from_parts(cls, meta: dict[str, Any], s: np.ndarray, arrays: dict[str, np.ndarray]) -> PathFilter:
+        log_path, channel, path = arrays["log_path"], arrays["channel"], arrays["path"]
+        active = log_path.shape[0] if log_path.ndim == 2 else -1
+        shapes_ok = (
+            s.shape == (15,)
+            and log_path.shape == (active, GROWTH_RATES.size)
+            and channel.shape == (4, active)
+            and path.ndim == 2
+            and path.shape[1] == 5
+            and arrays["recent_at"].ndim == 1
+            and arrays["last_mass"].shape in ((0,), DEGREE_GRID.shape)
+        )
+        if not shapes_ok:
+            raise ValueError("arrays of the wrong shapes")
         (start, step, watch, alarm, log_healthy, p_u, since, every, records, first_at, last_at,
          bb_before, bb_after, n, k) = (float(v) for v in s)  # fmt: skip
         f = cls(start, step, watch, alarm)
@@ -686,16 +723,20 @@ class PathFilter:
         f.path_every, f.records = int(every), int(records)
         f.first_at = None if math.isnan(first_at) else first_at
         f.last_key = None if math.isnan(last_at) else (last_at, str(meta["last_id"]))
-        f.state, f.history = str(meta["state"]), list(meta["history"])
-        f.active = arrays["log_path"].shape[0]
-        f._log_path = np.array(arrays["log_path"], dtype=float).reshape(f.active, GROWTH_RATES.size)
+        f.state, f.history = str(meta["state"]), [dict(h) for h in meta["history"]]
+        f.active = active
+        f._log_path = np.array(log_path, dtype=float)
         ch = f.channel
-        ch.log_bb, ch.n_after, ch.k_after = (np.array(row, dtype=float) for row in arrays["channel"][:3])
-        ch.allowed = arrays["channel"][3] > 0.5
+        ch.log_bb, ch.n_after, ch.k_after = (np.array(row, dtype=float) for row in channel[:3])
+        ch.allowed = channel[3] > 0.5
         ch.bb_before, ch.bb_after, ch.n, ch.k = bb_before, bb_after, n, k
-        f.path = [(int(p[0]), float(p[1]), float(p[2]), float(p[3]), float(p[4])) for p in arrays["path"]]
-        f.recent = list(zip((float(t) for t in arrays["recent_at"]), meta["recent_quality"], strict=True))
+        f.path = [(int(p[0]), float(p[1]), float(p[2]), float(p[3]), float(p[4])) for p in path]
+        f.recent = list(zip((float(t) for t in arrays["recent_at"]), map(str, meta["recent_quality"]), strict=True))
         f.last_mass = np.array(arrays["last_mass"], dtype=float) if arrays["last_mass"].size else None
+        if f.state not in ("normal", "watch", "alarm") or f.path_every < 1 or f.records < 0:
+            raise ValueError("a state, thinning or count out of range")
+        if f.records and (f.last_mass is None or not f.path or not f.recent or f.first_at is None):
+            raise ValueError("records counted without their last reading")
         return f
 
 

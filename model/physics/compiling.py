@@ -55,8 +55,9 @@ def load_blas_alone() -> bool:
 
 
 class _AttachToPackage:
-    """A one-shot import hook: when ``package`` is imported, its submodule loaded before it (``name``) is set as
-    its attribute, as the import system does when it loads a submodule after its package."""
+    """An import hook until ``package`` is imported: its submodule loaded before it (``name``) is then set as its
+    attribute, as the import system does when it loads a submodule after its package. It stays until the package
+    has run (a mere ``find_spec`` of it is not its import)."""
 
     def __init__(self, package: str, name: str, module: Any) -> None:
         self.package, self.name, self.module = package, name, module
@@ -64,18 +65,20 @@ class _AttachToPackage:
     def find_spec(self, fullname: str, path: Any = None, target: Any = None) -> Any:
         if fullname != self.package:
             return None
-        sys.meta_path.remove(self)
-        import importlib.util
+        import importlib.machinery
 
-        spec = importlib.util.find_spec(fullname)
+        spec = importlib.machinery.PathFinder.find_spec(fullname, path)
         loader = spec.loader if spec is not None else None
         if loader is None or not hasattr(loader, "exec_module"):
             return spec
         run = loader.exec_module
+        hook = self
 
         def exec_module(package_module: Any) -> None:
             run(package_module)
-            setattr(package_module, self.name, self.module)
+            setattr(package_module, hook.name, hook.module)
+            if hook in sys.meta_path:
+                sys.meta_path.remove(hook)
 
         loader.exec_module = exec_module  # type: ignore[method-assign,assignment]
         return spec

@@ -212,3 +212,17 @@ def test_an_episode_that_outgrows_the_filter_s_onset_grid_is_fused_again_on_a_co
     assert _stored(sessions) == _whole(sessions)
     with sessions() as s:
         assert cond.PathFilter.from_bytes(s.get(ConditionFilterRow, ASSET).state).step == 1.0
+
+
+def test_fleet_refresh_drops_every_kept_filter(sessions):
+    """``planetscope fleet refresh`` (after a rolling upgrade, or evidence written by hand: changes that never went
+    through the service's sessions) drops the kept filters, so each asset's next record fuses its history again."""
+    from app.persistence.assets import rebuild_assets
+
+    for i, day in enumerate(np.arange(0.0, 3.0, 0.25)):
+        _post(sessions, i, float(day), 0.0)
+    assert _filter(sessions) is not None
+    rebuild_assets(sessions)
+    assert _filter(sessions) is None
+    _post(sessions, 99, 3.5, 0.0)
+    assert _filter(sessions) is not None and _stored(sessions) == _whole(sessions)

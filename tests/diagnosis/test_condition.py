@@ -279,9 +279,43 @@ def test_a_filter_takes_records_in_order_and_refuses_another_constants_form(monk
     kept = f.to_bytes()
     with pytest.raises(ValueError, match="damaged|not a kept filter"):
         c.PathFilter.from_bytes(kept[: len(kept) // 2])
+    for damaged in _damaged_forms(kept):
+        with pytest.raises(ValueError, match="not a kept filter"):
+            c.PathFilter.from_bytes(damaged)
     monkeypatch.setattr(c, "UNEXPLAINED_MARGIN", 12.0)
     with pytest.raises(ValueError, match="other constants"):
         c.PathFilter.from_bytes(kept)
+
+
+def _damaged_forms(kept: bytes) -> list[bytes]:
+    """A kept filter's stored form damaged as a writer's bug or another version might: not an archive of ours, a
+    description that is not an object, arrays of the wrong shapes or lengths."""
+    import io
+    import json
+
+    def archive(**changes) -> bytes:
+        with np.load(io.BytesIO(kept), allow_pickle=False) as z:
+            parts = {k: z[k] for k in z.files}
+        parts.update(changes)
+        buf = io.BytesIO()
+        np.savez(buf, **parts)
+        return buf.getvalue()
+
+    with np.load(io.BytesIO(kept), allow_pickle=False) as z:
+        meta, log_path, channel = json.loads(str(z["meta"])), z["log_path"], z["channel"]
+    plain = io.BytesIO()
+    np.save(plain, np.zeros(3))
+    return [
+        plain.getvalue(),
+        archive(meta=np.array(json.dumps([1, 2]))),
+        archive(meta=np.array(json.dumps({k: v for k, v in meta.items() if k != "last_id"}))),
+        archive(scalars=np.zeros(())),
+        archive(log_path=log_path[:, :10]),
+        archive(channel=channel[:, :-1]),
+        archive(path=np.zeros(5)),
+        archive(path=np.zeros((0, 5))),
+        archive(last_mass=np.zeros(7)),
+    ]
 
 
 def test_no_record_s_state_depends_on_the_records_after_it():

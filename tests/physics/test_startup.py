@@ -82,3 +82,10 @@ def test_a_kept_static_solution_and_cached_kernel_load_no_scipy_linalg(tmp_path)
         "assert dot(np.ones(4), np.arange(4.0)) == 6.0\n"
     )
     assert "scipy.linalg" in _modules_after(after, env)
+    # a look for the package that does not import it leaves the hook in place for the import that follows
+    probe = run + (
+        "\nimport importlib.util, sys\nimportlib.util.find_spec('scipy.linalg')\n"
+        "import scipy.linalg.cython_blas, scipy\n"
+        "assert scipy.linalg.cython_blas is sys.modules['scipy.linalg.cython_blas']\n"
+    )
+    _modules_after(probe, env)
