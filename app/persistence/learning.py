@@ -23,6 +23,7 @@ docs/validation-fleet.md.
 from __future__ import annotations
 
 import datetime as dt
+import json
 from typing import Any
 
 from sqlalchemy import func, select
@@ -71,15 +72,28 @@ def _readings_rated(
     chosen: str | None = None
     planets = 0
     rated: tuple[float, float] | None = None
+    # an asset's records name one gearbox, hundreds of times: each distinct one resolved and hashed once (0.4 ms a
+    # record otherwise, 170 ms for the LEARN_SCAN records a diagnosis's learning reads)
+    resolved: dict[str, tuple[Any, str] | None] = {}
     for r in rows:
         severity = (r.result or {}).get("severity") or {}
         if (severity.get("quality") or {}).get("level") == "bad":
             continue
         try:
-            box = resolve_gearbox(r.request_metadata["gearbox_resolved"])
-        except (KeyError, InputError, TypeError, ValueError):
+            spec = r.request_metadata["gearbox_resolved"]
+            known = json.dumps(spec, sort_keys=True, default=str)
+        except (KeyError, TypeError, ValueError):
             continue
-        key = gearbox_hash(box)
+        if known not in resolved:
+            try:
+                found = resolve_gearbox(spec)
+                resolved[known] = (found, gearbox_hash(found))
+            except (KeyError, InputError, TypeError, ValueError):
+                resolved[known] = None
+        entry = resolved[known]
+        if entry is None:
+            continue
+        box, key = entry
         if chosen is None:
             chosen, planets = key, box.gears.planets
             rated = (float(box.rated_speed_rpm), float(box.rated_power_w) / 1e3)

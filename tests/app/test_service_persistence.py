@@ -329,3 +329,35 @@ def test_sqlite_default_database_is_wal_and_intact(make_service, record_bytes, t
         with sqlite3.connect(str(data_dir / "planetscope.db")) as conn:
             assert conn.execute("PRAGMA journal_mode").fetchone()[0].lower() == "wal"
     check_sqlite_file(data_dir / "planetscope.db")
+
+
+def test_the_learning_scan_resolves_each_gearbox_once_and_keeps_the_first_records_one(monkeypatch):
+    """The learned baseline's scan (app/persistence/learning.py) resolves each distinct gearbox of an asset's
+    records once, and still takes the first resolvable record's gearbox and leaves out the others' records and
+    those whose gearbox does not resolve."""
+    import types
+
+    import model.physics.parameters as parameters
+    from app.persistence import learning
+    from model.diagnosis.templates import gearbox_hash
+    from model.physics.parameters import Gearbox
+
+    nominal = {**Gearbox().to_dict(), "preset": "paper-2mw"}
+    other = {"preset": "paper-2mw", "gears": {"planets": 4}}
+    calls = []
+    original = parameters.resolve_gearbox
+
+    def counting(spec):
+        calls.append(spec.get("preset"))
+        return original(spec)
+
+    monkeypatch.setattr(parameters, "resolve_gearbox", counting)  # the scan imports it at each call
+
+    def row(i, spec):
+        return types.SimpleNamespace(id=f"d{i}", result={}, request_metadata={"gearbox_resolved": spec})
+
+    unknown = {"preset": "no-such-preset"}
+    rows = [row(0, unknown), row(1, nominal), row(2, other), *(row(i, dict(nominal)) for i in range(3, 40))]
+    _, chosen, planets, rated = learning._readings_rated(rows)
+    assert chosen == gearbox_hash(original(nominal)) and planets == 3 and rated is not None
+    assert len(calls) == 3  # the unknown preset, the nominal gearbox and the four-planet one: once each
