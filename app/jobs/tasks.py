@@ -43,8 +43,7 @@ def init_worker(
     _STATE["data_dir"] = Path(data_dir)
     _STATE["blobs"] = open_blob_store(blob_url, data_dir, s3_endpoint_url)
     exit_with_parent()
-    # a worker is single-threaded: BLAS threads would only fight the other workers for the cores
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    one_blas_thread()
     # below the server process: with every core simulating, the event loop (health checks, reads) still runs
     # first (docs/reliability.md, "Health under load")
     try:
@@ -57,6 +56,17 @@ def init_worker(
     import model.diagnosis.chain  # noqa: F401
 
     warm_up()
+
+
+def one_blas_thread() -> None:
+    """A worker is single-threaded: BLAS threads would only fight the other workers for the cores. numpy (and its
+    OpenBLAS) is loaded before this initialiser runs, so the library's thread count is set on it
+    (threadpoolctl), and the environment for any library loaded later (OpenMP, numba's threading layer)."""
+    from threadpoolctl import threadpool_limits
+
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ.setdefault(name, "1")
+    threadpool_limits(limits=1)
 
 
 #: Linux prctl option: the signal this process gets when the thread that started it exits (<linux/prctl.h>)
