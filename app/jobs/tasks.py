@@ -61,11 +61,10 @@ def init_worker(
 def one_blas_thread() -> None:
     """A worker is single-threaded: BLAS threads would only fight the other workers for the cores. numpy (and its
     OpenBLAS) is loaded before this initialiser runs, so the library's thread count is set on it
-    (threadpoolctl), and the environment for any library loaded later (OpenMP, numba's threading layer)."""
+    (threadpoolctl), and the environment for an OpenMP library loaded later."""
     from threadpoolctl import threadpool_limits
 
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
-        os.environ.setdefault(name, "1")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
     threadpool_limits(limits=1)
 
 

@@ -298,7 +298,7 @@ def compute(session: Session, asset_id: str, keep: bool = False) -> dict[str, An
         evidence = _evidence(rows)
         filt = cond.start_filter(evidence, episode_start_s=start_s)
         taken = 0
-        evidence = sorted({e.diagnosis_id: e for e in evidence}.values(), key=lambda e: (e.at_s, e.diagnosis_id))
+        evidence = sorted(evidence, key=lambda e: (e.at_s, e.diagnosis_id))  # ids are the rows' key: no repeats
     learning = {"baseline": baseline.id, "learned": is_learned(baseline)}
     if taken + len(evidence) == 0:
         # nothing counts yet: which classes the baseline covers, and (learned) what the others still need

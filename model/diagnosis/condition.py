@@ -596,9 +596,8 @@ class PathFilter:
         }
         post = _true_mass(read, scales, scale_w)
         post = post / post.sum()
-        cdf = np.cumsum(post)
-        median = float(DEGREE_GRID[min(int(np.searchsorted(cdf, 0.5)), DEGREE_GRID.size - 1)])
-        interval = _hdi(DEGREE_GRID, post, INTERVAL_PROBABILITY)
+        median, *bounds = _degree_summary(post)
+        interval = (bounds[0], bounds[1])
         loose = degree_now > 0
         p_loose = float(w_path[loose].sum())
         path = [p[1:] for p in self.path]

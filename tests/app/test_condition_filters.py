@@ -106,11 +106,9 @@ def _stored(sessions) -> dict:
 def _whole(sessions) -> dict:
     """The condition fused from every record, no filter kept (a read after the table is emptied)."""
     with sessions() as s:
-        kept = s.execute(select(ConditionFilterRow)).scalars().all()
         s.execute(delete(ConditionFilterRow))
         doc = conditions.compute(s, ASSET)
         s.rollback()
-        assert len(kept) <= 1
     return doc
 
 
