@@ -134,8 +134,13 @@ def queue_reanalysis(
 ) -> dict[str, Any]:
     """Queue a re-analysis job for each done diagnosis (of ``asset_id``, measured at or after ``since``) that was
     matched with templates of another model or analysis version than the current one (``everything``: each
-    done diagnosis), ``chunk`` jobs per transaction, oldest record first. A diagnosis whose re-analysis is
-    already queued or running gets no second one. ``{"selected", "queued", "jobs"}``.
+    done diagnosis), ``chunk`` jobs per transaction, asset by asset and each asset's oldest record first. A
+    diagnosis whose re-analysis is already queued or running gets no second one. ``{"selected", "queued",
+    "jobs"}``.
+
+    Asset by asset, because an asset's condition waits for its last re-analysis and is then fused once
+    (:func:`app.persistence.conditions.defer_to_reanalysis`): so each asset waits only for its own re-analyses,
+    not for the whole fleet's.
 
     The jobs run after every other kind of work (their own kind, ``reanalysis``, lowest priority); each one
     re-runs the stored record through the current model, and its outcome replaces the diagnosis's while the
@@ -165,7 +170,9 @@ def queue_reanalysis(
             )
         )
     with sessions() as session:
-        selected = session.execute(query.order_by(DiagnosisRow.measured_at, DiagnosisRow.id)).all()
+        selected = session.execute(
+            query.order_by(DiagnosisRow.asset_id, DiagnosisRow.measured_at, DiagnosisRow.id)
+        ).all()
         active = set(
             session.scalars(
                 select(JobRow.dedup_key).where(JobRow.kind == JobKind.REANALYSIS, JobRow.status.in_(ACTIVE))

@@ -20,7 +20,7 @@ from sqlalchemy.engine import CursorResult
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from app.persistence import learning
+from app.persistence import conditions, learning
 from app.persistence.db import DiagnosisRow, JobRow, SimulationRow, TemplateSetRow, utcnow
 from app.persistence.jobrows import (
     ACTIVE,
@@ -291,6 +291,8 @@ class JobStore:
             if job is None:  # cancelled meanwhile, or another attempt holds it
                 return []
             row = session.get_one(DiagnosisRow, diagnosis_id)  # the job's own diagnosis: deleted with it
+            if claim.kind == JobKind.REANALYSIS:
+                conditions.defer_to_reanalysis(session, row.asset_id)  # fused once, at the asset's last one
             if claim.kind == JobKind.REANALYSIS and row.result is not None:
                 bank = session.get(TemplateSetRow, row.template_set_id) if row.template_set_id else None
                 previous = {
@@ -329,6 +331,8 @@ class JobStore:
             row = session.get(DiagnosisRow, diagnosis_id)
             if row is not None and claim.kind != JobKind.REANALYSIS:
                 row.status, row.error = "failed", error
+            if claim.kind == JobKind.REANALYSIS and job.asset_id is not None:
+                conditions.defer_to_reanalysis(session, job.asset_id)  # the last one to end fuses the history
             job.status, job.error, job.finished_at = JobStatus.FAILED, error, utcnow()
             if row is not None and claim.kind != JobKind.REANALYSIS and error.get("field"):
                 # refused by the analysis: the refusal stays on the diagnosis, the record's bytes do not
@@ -484,7 +488,11 @@ def fail_dependants(session: Session, job_id: str, error: dict[str, Any]) -> lis
 
 
 def fail_subject(session: Session, job: JobRow, error: dict[str, Any]) -> None:
-    """Mark the diagnosis or simulation a job was making as failed (if it is still pending)."""
+    """Mark the diagnosis or simulation a job was making as failed (if it is still pending). A re-analysis that
+    ends so may be its asset's last: the condition it waited for is then computed (at the commit)."""
+    if job.kind == JobKind.REANALYSIS and job.asset_id is not None:
+        conditions.defer_to_reanalysis(session, job.asset_id)
+        return
     if job.kind == JobKind.DIAGNOSIS:
         subject: Any = session.get(DiagnosisRow, job.params.get("diagnosis_id"))
     elif job.kind == JobKind.SIMULATION:

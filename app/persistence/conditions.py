@@ -17,6 +17,13 @@ Two derived things, both written in the transaction that changes what they deriv
   baseline's references, the episode or the model's constants differ from the ones it was built under, nor when
   the evidence rows up to it are not the count it took. Then the whole history is fused again.
 
+A re-analysis changes records anywhere in an asset's history, so each one drops the filter, and fusing the
+whole history again at each of an asset's n re-analyses would cost n fuses of it (a year at 8 records a day:
+about 1.2 s each). Instead the asset's condition waits for its last re-analysis (:func:`defer_to_reanalysis`):
+while others of its re-analyses are queued or running, a re-analysis's transaction drops the filter and marks
+the condition it leaves with ``reanalysis_pending`` (how many are left); the transaction that ends the last
+one, done, failed or cancelled, fuses the history once. A new record meanwhile computes the condition as ever.
+
 Which records count. A diagnosis counts when it is done, not superseded by a correction, judged against the
 asset's current baseline (a hand-set one), in an operating class the baseline covers, with a quality that is not
 ``bad``. Records judged against an earlier baseline do not: their change is from another reference.
@@ -54,6 +61,7 @@ CONDITION_RANK: dict[str, int] = {"alarm": 4, "watch": 3, "normal": 2, "learning
 _EVIDENCE = "planetscope.evidence"
 _CONDITIONS = "planetscope.conditions"
 _FILTERS = "planetscope.condition_filters"
+_DEFERRED = "planetscope.condition_deferred"
 log = logging.getLogger("planetscope.conditions")
 #: a kept filter is written again once this many records have been given to it since it was kept: the records
 #: after it are read and stepped through at each recompute, and a year's filter is some 0.6 MB to write
@@ -146,6 +154,43 @@ def write_noted(session: Session) -> set[str]:
             earliest[asset_id] = min(t, earliest.get(asset_id, t))
             assets.add(asset_id)
     return assets
+
+
+def defer_to_reanalysis(session: Session, asset_id: str) -> None:
+    """In a re-analysis job's transaction (it ended: done, failed or cancelled): the asset's condition is
+    recomputed at its commit only when no other re-analysis of the asset is queued or running then; else the
+    condition stays as it was, marked ``reanalysis_pending`` (:func:`refresh_conditions` decides, under the
+    asset's lock, so that of two re-analyses ending together the later one computes it)."""
+    session.info.setdefault(_DEFERRED, set()).add(asset_id)
+    session.info.setdefault(_CONDITIONS, set()).add(asset_id)
+
+
+def reanalyses_pending(session: Session, asset_id: str) -> int:
+    """The asset's re-analysis jobs queued or running, as this transaction sees them."""
+    from app.persistence.db import JobRow
+    from app.persistence.jobrows import ACTIVE, JobKind
+
+    return int(
+        session.scalar(
+            select(func.count())
+            .select_from(JobRow)
+            .where(JobRow.kind == JobKind.REANALYSIS, JobRow.asset_id == asset_id, JobRow.status.in_(ACTIVE))
+        )
+        or 0
+    )
+
+
+def _mark_pending(session: Session, asset_id: str, pending: int) -> None:
+    """The condition as it was computed last, with how many of the asset's re-analyses are still to end."""
+    doc = session.scalar(select(AssetRow.condition).where(AssetRow.asset_id == asset_id))
+    if doc is None:
+        return  # never computed: a read computes it (GET /v1/assets/{asset_id}/condition)
+    session.execute(
+        update(AssetRow)
+        .where(AssetRow.asset_id == asset_id)
+        .values(condition={**doc, "reanalysis_pending": pending})
+        .execution_options(synchronize_session=False)
+    )
 
 
 def _drop_filter_after(session: Session, asset_id: str, t: float) -> None:
@@ -358,12 +403,18 @@ def refresh_conditions(session: Session, asset_ids: Iterable[str]) -> None:
     transactions that change one asset's records compute its condition one after the other, the second from
     both)."""
     changed: dict[str, float] = session.info.pop(_FILTERS, None) or {}
-    for asset_id in sorted(set(asset_ids) | set(changed)):
+    deferred: set[str] = session.info.pop(_DEFERRED, None) or set()
+    for asset_id in sorted(set(asset_ids) | set(changed) | deferred):
         if asset_id in changed:
             _drop_filter_after(session, asset_id, changed[asset_id])
         found = session.execute(select(AssetRow.condition_state).where(AssetRow.asset_id == asset_id)).one_or_none()
         if found is None:
             continue
+        if asset_id in deferred:
+            pending = reanalyses_pending(session, asset_id)
+            if pending:
+                _mark_pending(session, asset_id, pending)
+                continue
         before = found[0]
         doc = compute(session, asset_id, keep=True)
         outbox.state_changed(session, asset_id, before, doc)

@@ -673,6 +673,11 @@ class AssetCondition(ConditionSummary):
         default_factory=list, description="the fused degree and its 90 % interval over the episode (≤ 200 points)"
     )
     rule: str = Field(..., description="the state rule, in one sentence")
+    reanalysis_pending: int = Field(
+        0,
+        description="the asset's re-analyses still queued or running: while there are any, the condition is the one "
+        "computed before them, and the last to end fuses the history again (0: none)",
+    )
 
 
 class BaselineRequest(Strict):

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 from sqlalchemy import delete, select
 
+from app.jobs.store import Claim, JobStore
 from app.persistence import conditions
 from app.persistence.db import (
     AssetEventRow,
@@ -24,10 +25,12 @@ from app.persistence.db import (
     ConditionEvidenceRow,
     ConditionFilterRow,
     DiagnosisRow,
+    JobRow,
     RecordRow,
     make_engine,
     migrate,
 )
+from app.persistence.jobrows import JobKind
 from app.persistence.sessions import make_sessionmaker
 from model.diagnosis import condition as cond
 
@@ -224,3 +227,68 @@ def test_fleet_refresh_drops_every_kept_filter(sessions):
     assert _filter(sessions) is None
     _post(sessions, 99, 3.5, 0.0)
     assert _filter(sessions) is not None and _stored(sessions) == _whole(sessions)
+
+
+def _reanalysis_job(sessions, i: int, diagnosis_id: str, status: str = "running") -> Claim:
+    """A re-analysis job of one of the asset's diagnoses, as queue_reanalysis makes it and a worker claims it."""
+    with sessions() as s:
+        s.add(
+            JobRow(
+                id=f"job-re-{i}",
+                kind=JobKind.REANALYSIS,
+                status=status,
+                progress=0.0,
+                params={"diagnosis_id": diagnosis_id},
+                dedup_key=f"re:{diagnosis_id}",
+                owner="cli:reanalyze",
+                asset_id=ASSET,
+                attempts=1,
+            )
+        )
+        s.commit()
+    return Claim(f"job-re-{i}", JobKind.REANALYSIS, {"diagnosis_id": diagnosis_id}, "cli:reanalyze", ASSET, 1)
+
+
+def _reanalysed(centre: float) -> dict:
+    """A re-analysis's outcome, as app.jobs.tasks gives it to the store."""
+    result = _result(centre)
+    result["severity"].update(state="normal", degree_percent=0.0)
+    result["severity"]["baseline"]["change"] = {"degree_percent": centre}
+    result["operating_point"] = {"speed_rpm": 12.0}
+    return result
+
+
+def test_an_asset_s_reanalyses_fuse_its_history_once_when_the_last_of_them_ends(sessions, monkeypatch):
+    """Re-analysing n of an asset's records fuses its history once, not n times: while others of its re-analyses
+    are queued or running, the one that ends leaves the condition as it was, marked with how many are left; the
+    last to end (done, failed or cancelled) fuses the history, which then is what fusing it from nothing gives."""
+    built = []
+    start_filter = cond.start_filter
+    monkeypatch.setattr(cond, "start_filter", lambda *a, **k: built.append(1) or start_filter(*a, **k))
+    days = np.arange(0.0, 10.0, 0.25)
+    for i, day in enumerate(days):
+        _post(sessions, i, float(day), _centre(float(day)))
+    before = _stored(sessions)
+    assert before["records"] == len(days) and "reanalysis_pending" not in before
+    store = JobStore(sessions)
+    targets = ["d00001", "d00003", "d00005", "d00007", "d00009", "d00011"]
+    claims = [_reanalysis_job(sessions, k, d, "queued" if k == 5 else "running") for k, d in enumerate(targets)]
+    fused = len(built)
+
+    for k in range(5):
+        if k == 3:
+            assert store.diagnosis_failed(claims[k], targets[k], {"title": "boom"}) == [claims[k].id]
+        else:
+            assert store.diagnosis_done(claims[k], targets[k], _reanalysed(95.0), None) == [claims[k].id]
+        waiting = _stored(sessions)
+        assert waiting["reanalysis_pending"] == 5 - k, k
+        assert {key: v for key, v in waiting.items() if key != "reanalysis_pending"} == before
+        assert len(built) == fused  # nothing fused yet
+        assert _filter(sessions) is None  # what the filter took changed: it is gone
+
+    status, kind, _ = store.cancel(claims[5].id)  # the last one ends without running
+    assert (status, kind) == ("cancelled", "reanalysis")
+    after = _stored(sessions)
+    assert len(built) == fused + 1  # fused once
+    assert "reanalysis_pending" not in after and after == _whole(sessions)
+    assert after["looseness_probability"] != before["looseness_probability"]  # four records now read 95 %
