@@ -10,10 +10,14 @@ healthy simulation with eight draws of sensor noise (so the learned baseline has
 learns its baseline from its first records; every later record counts towards its condition.
 
 Then, for each worker count and tree, alternating (``--ab COMMIT``: that commit's tree too, from a temporary
-worktree, its nodes started from it): a copy of the seeded database (``CREATE DATABASE … TEMPLATE``), one
-``serve`` and N ``worker`` nodes, ``planetscope reanalyze --all``, and the wait until every job has ended.
-Reported: jobs per second (the jobs ÷ the span from the first one's creation to the last one's end, from the
-rows), the per-job run time p50 / p95 (``finished_at`` − ``started_at``), and whether each asset's condition
+worktree, its nodes started from it): a copy of the seeded database (``CREATE DATABASE … TEMPLATE``) whose
+stored outcomes are marked as an earlier model's (one key more in each result: so each re-analysis writes an
+outcome that differs from the stored one and writes its record's evidence again, with the same values, as after
+a model change; ``--same-outcomes`` leaves them, and then a re-analysis changes no evidence), one ``serve`` and
+N ``worker`` nodes, ``planetscope reanalyze --all``, and the wait until every job has ended. Reported: jobs per
+second (the jobs ÷ the span from the first one's creation to the last one's end, from the rows: what the
+workers spend, the condition included), the per-job run time p50 / p95 (``finished_at`` − ``started_at``: the
+analysis and severity, without the commit that computes the condition), and whether each asset's condition
 afterwards is the one it had before (the same model on the same records must give it back).
 
 The seeding's own rate (diagnoses per second at two worker nodes) is printed for comparison: "a re-analysis
@@ -147,7 +151,14 @@ def seed(pg_url: str, s3: Any, bank: Any, records: list[bytes], args: argparse.N
 
 
 def run_level(
-    pg_url: str, seeded: str, blob_url: str, s3: Any, tree: Path, workers: int, before: dict[str, Any]
+    pg_url: str,
+    seeded: str,
+    blob_url: str,
+    s3: Any,
+    tree: Path,
+    workers: int,
+    before: dict[str, Any],
+    model_change: bool = True,
 ) -> dict[str, Any]:
     from sqlalchemy import create_engine, text
     from sqlalchemy.engine import make_url
@@ -161,6 +172,16 @@ def run_level(
     engine = create_engine(url)
     with engine.begin() as conn:  # the seeding's jobs are history: only the re-analyses are measured
         conn.execute(text("delete from jobs"))
+        if model_change:
+            # as if an earlier model had written every outcome: each re-analysis then writes a result that differs
+            # from the stored one, so its evidence is written again (the same values: the condition must come
+            # back), as after a real model change; an outcome equal to the stored one changes nothing
+            conn.execute(
+                text(
+                    'update diagnoses set result = (result::jsonb || \'{"analysed_by": "an earlier model"}\')::json'
+                    " where status = 'done'"
+                )
+            )
     cluster = _cluster(tree, url, blob_url, s3, workers)
     try:
         env = {k: v for k, v in os.environ.items() if not k.startswith("PLANETSCOPE_")}
@@ -188,6 +209,7 @@ def run_level(
             "span_s": span,
             "run_s": {"p50": quantile(runs, 0.5), "p95": quantile(runs, 0.95), "max": max(runs)},
             "condition_unchanged": after == before,
+            "model_change": model_change,
         }
     finally:
         cluster.close()
@@ -203,6 +225,13 @@ def main() -> int:
     parser.add_argument("--clients", type=int, default=4)
     parser.add_argument("--ab", default=None, help="a commit to measure too, alternating with this tree")
     parser.add_argument("--json", default=None, help="write the figures to this file")
+    parser.add_argument(
+        "--same-outcomes",
+        action="store_true",
+        help="leave the stored outcomes as the seeding wrote them (a re-analysis under the same model: each "
+        "outcome equals the stored one and changes no evidence); by default they are marked as an earlier "
+        "model's, so that every re-analysis rewrites its record's evidence, as after a model change",
+    )
     args = parser.parse_args()
 
     import numpy as np
@@ -250,7 +279,7 @@ def main() -> int:
             for workers in args.workers:
                 for label, tree in trees:
                     load = os.getloadavg()[0]
-                    result = run_level(pg, seeded, blob_url, s3, tree, workers, before)
+                    result = run_level(pg, seeded, blob_url, s3, tree, workers, before, not args.same_outcomes)
                     result.update(label=label, load_average_before=round(load, 2))
                     results.append(result)
                     print(json.dumps(result), flush=True)

@@ -231,7 +231,19 @@ def test_a_paused_worker_resumed_late_has_its_completion_refused(cluster):
         deadline = time.monotonic() + 60
         while job_row(cluster, job_id).attempts < 2 and time.monotonic() < deadline:
             time.sleep(0.2)
-        assert job_row(cluster, job_id).attempts == 2
+        row = job_row(cluster, job_id)
+        # what holds the job when no other worker took it within 60 s (ten leases): the row, the queue's own
+        # deliveries of it, the transactions the paused node keeps open, and every node's log
+        assert row.attempts == 2, (
+            row,
+            rows(cluster, "select status, worker_id from procrastinate_jobs where queueing_lock = :id", id=job_id),
+            rows(
+                cluster,
+                "select state, now() - xact_start, left(query, 200) from pg_stat_activity "
+                "where datname = current_database() and xact_start is not null",
+            ),
+            cluster.logs(),
+        )
     finally:
         cluster.workers[paused].signal_group(signal.SIGCONT)
     thread.join(90)
