@@ -10,6 +10,7 @@ outcome. Methods return the ids of the jobs whose waiters must be woken.
 from __future__ import annotations
 
 import datetime as dt
+import logging
 from collections.abc import Callable
 from contextlib import AbstractContextManager
 from dataclasses import dataclass
@@ -42,6 +43,9 @@ def _changed(session: Session, statement: Any) -> int:
     return cast(CursorResult, session.execute(statement)).rowcount or 0
 
 
+log = logging.getLogger("planetscope.jobs")
+
+
 @dataclass(frozen=True)
 class Claim:
     """A job as one attempt claimed it."""
@@ -66,7 +70,8 @@ def _give_up_if_interrupted_too_often(session: Session, row: JobRow) -> bool:
         "detail": f"the job was interrupted {row.attempts} times; it is not tried again",
     }
     row.status, row.error, row.finished_at = JobStatus.FAILED, error, utcnow()
-    fail_subject(session, row, error)
+    # not the condition a re-analysis waited for: that is settled after the claim's commit (JobStore._settle)
+    fail_subject(session, row, error, settle=False)
     return True
 
 
@@ -210,9 +215,12 @@ class JobStore:
                         continue
                     others += 1
                 chosen.append(row)
+            given_up: list[str | None] = []
             for row in chosen[:limit]:
                 if _give_up_if_interrupted_too_often(session, row):
                     failed.append(row.id)
+                    if row.kind == JobKind.REANALYSIS:
+                        given_up.append(row.asset_id)
                     continue
                 attempt = row.attempts + 1
                 now = utcnow()
@@ -228,6 +236,7 @@ class JobStore:
                         Claim(row.id, row.kind, row.params, row.owner, row.asset_id, attempt, row.created_at)
                     )
             session.commit()
+        self._settle(given_up)
         return claimed, failed
 
     def claim_id(self, job_id: str, node: str) -> tuple[Claim | None, list[str]]:
@@ -242,6 +251,7 @@ class JobStore:
                 return None, []
             if _give_up_if_interrupted_too_often(session, row):
                 session.commit()
+                self._settle([row.asset_id] if row.kind == JobKind.REANALYSIS else [])
                 return None, [row.id]
             now = utcnow()
             row.status, row.started_at, row.attempts = JobStatus.RUNNING, now, row.attempts + 1
@@ -249,6 +259,18 @@ class JobStore:
             claim = Claim(row.id, row.kind, row.params, row.owner, row.asset_id, row.attempts, row.created_at)
             session.commit()
         return claim, []
+
+    def _settle(self, assets: list[str | None]) -> None:
+        """The conditions that re-analyses given up by a claim may have left waiting (their last one ended so),
+        each in a transaction of its own after the claim's: a whole history's fuse is not the claim's to pay, and
+        a failure of it leaves the condition waiting (a read computes it) rather than failing the claim."""
+        for asset_id in sorted({a for a in assets if a is not None}):
+            try:
+                with self.sessions() as session:
+                    conditions.defer_to_reanalysis(session, asset_id)
+                    session.commit()
+            except Exception:  # noqa: BLE001 - logged; the claim is made
+                log.exception("asset %s: its condition after a re-analysis given up was not computed", asset_id)
 
     def _held(self, session: Session, claim: Claim, lock: bool = False) -> JobRow | None:
         """The job row if ``claim`` still holds it (running, same attempt), else None."""
@@ -487,11 +509,13 @@ def fail_dependants(session: Session, job_id: str, error: dict[str, Any]) -> lis
     return failed
 
 
-def fail_subject(session: Session, job: JobRow, error: dict[str, Any]) -> None:
+def fail_subject(session: Session, job: JobRow, error: dict[str, Any], settle: bool = True) -> None:
     """Mark the diagnosis or simulation a job was making as failed (if it is still pending). A re-analysis that
-    ends so may be its asset's last: the condition it waited for is then computed (at the commit)."""
-    if job.kind == JobKind.REANALYSIS and job.asset_id is not None:
-        conditions.defer_to_reanalysis(session, job.asset_id)
+    ends so may be its asset's last: the condition it waited for is then computed (at the commit; ``settle``
+    False: by the caller, later)."""
+    if job.kind == JobKind.REANALYSIS:
+        if settle and job.asset_id is not None:
+            conditions.defer_to_reanalysis(session, job.asset_id)
         return
     if job.kind == JobKind.DIAGNOSIS:
         subject: Any = session.get(DiagnosisRow, job.params.get("diagnosis_id"))

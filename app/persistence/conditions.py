@@ -38,7 +38,7 @@ from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
-from sqlalchemy import and_, delete, false, func, insert, or_, select, update
+from sqlalchemy import and_, delete, false, func, insert, or_, select, text, update
 from sqlalchemy.orm import Session
 
 from app.core.times import iso_utc
@@ -165,17 +165,18 @@ def defer_to_reanalysis(session: Session, asset_id: str) -> None:
     session.info.setdefault(_CONDITIONS, set()).add(asset_id)
 
 
+#: the predicate of the partial index ix_jobs_active_reanalysis, written out as literals: a planner uses a partial
+#: index only for a query whose terms imply its own, and bound parameters imply nothing (SQLite matches them never,
+#: PostgreSQL not in a generic plan)
+_ACTIVE_REANALYSIS = text("jobs.kind = 'reanalysis' AND jobs.status IN ('queued', 'running')")
+
+
 def reanalyses_pending(session: Session, asset_id: str) -> int:
     """The asset's re-analysis jobs queued or running, as this transaction sees them."""
     from app.persistence.db import JobRow
-    from app.persistence.jobrows import ACTIVE, JobKind
 
     return int(
-        session.scalar(
-            select(func.count())
-            .select_from(JobRow)
-            .where(JobRow.kind == JobKind.REANALYSIS, JobRow.asset_id == asset_id, JobRow.status.in_(ACTIVE))
-        )
+        session.scalar(select(func.count()).select_from(JobRow).where(JobRow.asset_id == asset_id, _ACTIVE_REANALYSIS))
         or 0
     )
 

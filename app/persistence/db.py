@@ -189,6 +189,13 @@ class JobRow(Base):
             sqlite_where=text("kind = 'template' AND status IN ('queued', 'running')"),
             postgresql_where=text("kind = 'template' AND status IN ('queued', 'running')"),
         ),
+        # an asset's queued and running re-analyses, counted as each one ends (app/persistence/conditions.py)
+        Index(
+            "ix_jobs_active_reanalysis",
+            "asset_id",
+            sqlite_where=text("kind = 'reanalysis' AND status IN ('queued', 'running')"),
+            postgresql_where=text("kind = 'reanalysis' AND status IN ('queued', 'running')"),
+        ),
     )
 
 

@@ -675,8 +675,9 @@ class AssetCondition(ConditionSummary):
     rule: str = Field(..., description="the state rule, in one sentence")
     reanalysis_pending: int = Field(
         0,
-        description="the asset's re-analyses still queued or running: while there are any, the condition is the one "
-        "computed before them, and the last to end fuses the history again (0: none)",
+        description="the asset's re-analyses queued or running now (0: none): while there are any, the condition "
+        "rests on a history partly re-analysed, as it was computed when one of them last ended or a new record came; "
+        "the last to end fuses the whole history again",
     )
 
 

@@ -292,3 +292,104 @@ def test_an_asset_s_reanalyses_fuse_its_history_once_when_the_last_of_them_ends(
     assert len(built) == fused + 1  # fused once
     assert "reanalysis_pending" not in after and after == _whole(sessions)
     assert after["looseness_probability"] != before["looseness_probability"]  # four records now read 95 %
+
+
+@pytest.mark.parametrize("fuse", ["works", "raises"])
+@pytest.mark.parametrize("how", ["claim", "claim_id"])
+def test_a_reanalysis_given_up_by_a_claim_settles_the_condition_after_the_claim(sessions, monkeypatch, how, fuse):
+    """A re-analysis interrupted too often is failed by the claim that finds it (app/jobs/store.py): being its
+    asset's last, the condition that waited for it is fused, in a transaction of its own after the claim's, so
+    that a fuse that raises leaves the condition waiting (a read computes it) and the claim made."""
+    from app.persistence.jobrows import MAX_INTERRUPTIONS
+
+    for i, day in enumerate(np.arange(0.0, 6.0, 0.25)):
+        _post(sessions, i, float(day), _centre(float(day)))
+    store = JobStore(sessions)
+    first = _reanalysis_job(sessions, 0, "d00001")
+    last = _reanalysis_job(sessions, 1, "d00003", status="queued")
+    with sessions() as s:
+        s.get(JobRow, last.id).attempts = MAX_INTERRUPTIONS
+        s.commit()
+    assert store.diagnosis_done(first, "d00001", _reanalysed(95.0), None) == [first.id]
+    assert _stored(sessions)["reanalysis_pending"] == 1  # waiting for the one queued
+    if fuse == "raises":
+        monkeypatch.setattr(conditions, "compute", lambda *a, **k: 1 / 0)
+    if how == "claim":
+        claimed, failed = store.claim(4, node="n1")
+    else:
+        claimed, failed = store.claim_id(last.id, "n1")
+    assert (claimed or None, failed) == (None, [last.id])
+    with sessions() as s:
+        assert s.get(JobRow, last.id).status == "failed"
+    after = _stored(sessions)
+    if fuse == "raises":
+        assert after["reanalysis_pending"] == 1  # still marked: the read computes it (the next test)
+    else:
+        assert "reanalysis_pending" not in after and after == _whole(sessions)
+
+
+def test_the_condition_says_how_many_reanalyses_are_pending_when_read(make_service, monkeypatch):
+    """GET /v1/assets/{id}/condition counts the asset's queued and running re-analyses as it is read; a condition
+    left waiting for re-analyses that have all ended (one ended on a node from before the deferral) is computed
+    from what is stored when read."""
+    import datetime as dt
+
+    monkeypatch.setattr(conditions, "class_windows", lambda session, baseline: {"s+0p4": (REFERENCE, -np.inf)})
+    with make_service(warm=False) as client:
+        writer = client.app.state.writer
+        with writer() as s:
+            s.add(RecordRow(sha256="0" * 64, size_bytes=1))
+            s.add(
+                BaselineRow(
+                    id="bl",
+                    asset_id=ASSET,
+                    created_by="t",
+                    gearbox_hash="x",
+                    selection={},
+                    classes={},
+                    diagnosis_ids=[],
+                )
+            )
+            s.commit()
+        for i, day in enumerate(np.arange(0.0, 4.0, 0.25)):
+            _post(writer, i, float(day), _centre(float(day)))
+        url = f"/v1/assets/{ASSET}/condition"
+        read = client.get(url).json()
+        assert read["reanalysis_pending"] == 0 and read["records"] == 16
+        now = dt.datetime.now(dt.UTC)
+        with writer() as s:  # two running on another node (their heartbeat fresh: no one takes them meanwhile)
+            for k in range(2):
+                s.add(
+                    JobRow(
+                        id=f"job-re-{k}", kind=JobKind.REANALYSIS, status="running", progress=0.0, params={},
+                        dedup_key=f"re:x{k}", owner="t", asset_id=ASSET, attempts=1, node_id="elsewhere",
+                        started_at=now, heartbeat_at=now,
+                    )
+                )  # fmt: skip
+            row = s.get(AssetRow, ASSET)
+            row.condition = {**row.condition, "records": 999, "reanalysis_pending": 3}  # as a waiting one left it
+            s.commit()
+        waiting = client.get(url).json()
+        assert (waiting["reanalysis_pending"], waiting["records"]) == (2, 999)  # the stored one, the count now
+        with writer() as s:  # both ended on nodes that did not compute it
+            for k in range(2):
+                s.get(JobRow, f"job-re-{k}").status = "done"
+            s.commit()
+        settled = client.get(url).json()
+        assert (settled["reanalysis_pending"], settled["records"]) == (0, 16)
+
+
+def test_the_count_of_an_asset_s_reanalyses_reads_their_partial_index(tmp_path):
+    """The count each ending re-analysis makes under its asset's lock reads ix_jobs_active_reanalysis (migration
+    0014), not every active job of the fleet: SQLite's plan of the statement as the session sends it."""
+    from sqlalchemy import func
+
+    url = f"sqlite:///{tmp_path}/plan.db"
+    migrate(url)
+    engine = make_engine(url)
+    query = select(func.count()).select_from(JobRow).where(JobRow.asset_id == ASSET, conditions._ACTIVE_REANALYSIS)
+    compiled = query.compile(engine)
+    with engine.connect() as conn:
+        plan = conn.exec_driver_sql(f"EXPLAIN QUERY PLAN {compiled}", tuple(compiled.params.values())).all()
+    engine.dispose()
+    assert any("ix_jobs_active_reanalysis" in str(step) for step in plan), plan

@@ -324,9 +324,12 @@ async def get_condition(db: DatabaseDep, asset_id: str, principal: ReadKey) -> A
     if row is None:
         raise Problem(404, f"no diagnoses of asset {asset_id!r}")
     doc = row.condition
-    if doc is None:
+    pending = await db.read(conditions.reanalyses_pending, asset_id)
+    if doc is None or (doc.get("reanalysis_pending") and not pending):
+        # never computed, or left waiting for re-analyses that have all ended without computing it (one ended on
+        # a node of a version before the deferral): computed from what is stored now
         doc = await db.read(conditions.compute, asset_id)
-    return AssetCondition.model_validate(condition_document(asset_id, doc))
+    return AssetCondition.model_validate(condition_document(asset_id, {**doc, "reanalysis_pending": pending}))
 
 
 # ------------------------------------------------------------------ events
