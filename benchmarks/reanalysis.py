@@ -44,13 +44,10 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks.distributed import quantile  # noqa: E402 - after the project is on the path
+
 BASE = dt.datetime(2026, 3, 1, tzinfo=dt.UTC)
 STEP = dt.timedelta(hours=3)  # eight records a day
-
-
-def quantile(values: list[float], q: float) -> float:
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
 
 
 def _wait_jobs(engine: Any, timeout_s: float) -> list[Any]:
