@@ -56,3 +56,49 @@ def pytest_runtest_makereport(item, call):
     cluster = getattr(item, "funcargs", {}).get("cluster")
     if report.failed and cluster is not None and hasattr(cluster, "logs"):
         report.sections.append(("cluster node logs", cluster.logs(limit=20000)))
+
+
+def pytest_collection_modifyitems(items):
+    """Every item under its own node id. Schemathesis 4 under pytest 9 gives each operation of a
+    ``schema.parametrize()`` test its test's id, without the ``[GET /healthz]`` of its name; pytest-xdist schedules
+    by id, so under it 39 of the 40 operations of tests/app/test_fuzz_openapi.py were never fuzzed. Such an item
+    takes the id its name makes; any id still shared is an error here, before anything runs."""
+    import collections
+
+    from _pytest.nodeid import coerce_node_id  # pytest 9's structured node ids
+
+    counts = collections.Counter(item.nodeid for item in items)
+    for item in items:
+        own = f"{item.parent.nodeid}::{item.name}"
+        if counts[item.nodeid] > 1 and own != item.nodeid:
+            item._id = coerce_node_id(own)
+    shared = sorted(n for n, c in collections.Counter(item.nodeid for item in items).items() if c > 1)
+    if shared:
+        raise pytest.UsageError(f"several tests share a node id (pytest-xdist would run one of them): {shared[:5]}")
+
+
+_REPORTED: set[str] = set()
+
+
+def pytest_runtest_logreport(report):
+    """The tests this process was told the outcome of (under pytest-xdist, the controller: every worker's)."""
+    if report.when == "call" or (report.when == "setup" and not report.passed):
+        _REPORTED.add(report.nodeid)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_sessionfinish(session, exitstatus):
+    """Under pytest-xdist, a run that did not report every collected test fails, whatever else passed: a lost
+    test looks like a passed run otherwise (as 39 fuzzed operations did, each under one shared id)."""
+    if hasattr(session.config, "workerinput") or not session.config.pluginmanager.has_plugin("dsession"):
+        return
+    if exitstatus != pytest.ExitCode.OK or session.shouldstop or session.shouldfail:
+        return
+    if len(_REPORTED) < session.testscollected:
+        missing = session.testscollected - len(_REPORTED)
+        reporter = session.config.pluginmanager.get_plugin("terminalreporter")
+        if reporter is not None:
+            reporter.write_line(
+                f"ERROR: {missing} of {session.testscollected} collected tests reported no outcome", red=True
+            )
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
