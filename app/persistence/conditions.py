@@ -44,6 +44,7 @@ from sqlalchemy.orm import Session
 from app.core.times import iso_utc
 from app.persistence import outbox
 from app.persistence.db import (
+    ACTIVE_REANALYSIS,
     AssetEventRow,
     AssetRow,
     BaselineRow,
@@ -165,10 +166,10 @@ def defer_to_reanalysis(session: Session, asset_id: str) -> None:
     session.info.setdefault(_CONDITIONS, set()).add(asset_id)
 
 
-#: the predicate of the partial index ix_jobs_active_reanalysis, written out as literals: a planner uses a partial
-#: index only for a query whose terms imply its own, and bound parameters imply nothing (SQLite matches them never,
-#: PostgreSQL not in a generic plan)
-_ACTIVE_REANALYSIS = text("jobs.kind = 'reanalysis' AND jobs.status IN ('queued', 'running')")
+#: the predicate of the partial index ix_jobs_active_reanalysis, as literals: a planner uses a partial index only
+#: for a query whose terms imply its own, and bound parameters imply nothing (SQLite matches them never, PostgreSQL
+#: not in a generic plan)
+_ACTIVE_REANALYSIS = text(ACTIVE_REANALYSIS)
 
 
 def reanalyses_pending(session: Session, asset_id: str) -> int:

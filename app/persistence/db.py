@@ -159,6 +159,11 @@ class AssetRow(Base):
     )
 
 
+#: The queued and running re-analyses: the predicate of the partial index ix_jobs_active_reanalysis, and the terms
+#: the count of an asset's ones must repeat as literals to use it (app/persistence/conditions.py)
+ACTIVE_REANALYSIS = "kind = 'reanalysis' AND status IN ('queued', 'running')"
+
+
 class JobRow(Base):
     __tablename__ = "jobs"
     id: Mapped[str] = mapped_column(String(40), primary_key=True)
@@ -193,8 +198,8 @@ class JobRow(Base):
         Index(
             "ix_jobs_active_reanalysis",
             "asset_id",
-            sqlite_where=text("kind = 'reanalysis' AND status IN ('queued', 'running')"),
-            postgresql_where=text("kind = 'reanalysis' AND status IN ('queued', 'running')"),
+            sqlite_where=text(ACTIVE_REANALYSIS),
+            postgresql_where=text(ACTIVE_REANALYSIS),
         ),
     )
 

@@ -233,7 +233,8 @@ def test_a_paused_worker_resumed_late_has_its_completion_refused(cluster):
             time.sleep(0.2)
         row = job_row(cluster, job_id)
         # what holds the job when no other worker took it within 60 s (ten leases): the row, the queue's own
-        # deliveries of it, the transactions the paused node keeps open, and every node's log
+        # deliveries of it and the transactions the paused node keeps open (every node's log comes with any
+        # failure of this module: tests/conftest.py)
         assert row.attempts == 2, (
             row,
             rows(cluster, "select status, worker_id from procrastinate_jobs where queueing_lock = :id", id=job_id),
@@ -242,7 +243,6 @@ def test_a_paused_worker_resumed_late_has_its_completion_refused(cluster):
                 "select state, now() - xact_start, left(query, 200) from pg_stat_activity "
                 "where datname = current_database() and xact_start is not null",
             ),
-            cluster.logs(),
         )
     finally:
         cluster.workers[paused].signal_group(signal.SIGCONT)

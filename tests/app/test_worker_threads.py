@@ -7,6 +7,7 @@ least-squares fits spent 45 % of its CPU in BLAS threads (docs/benchmarks.md § 
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -27,7 +28,7 @@ PROBE = (
 def test_a_worker_has_one_blas_thread_though_numpy_loaded_first():
     env = {k: v for k, v in os.environ.items() if not k.endswith("_NUM_THREADS")}
     out = subprocess.run([sys.executable, "-c", PROBE], cwd=ROOT, env=env, capture_output=True, text=True, check=True)
-    before, after = (int(v) for v in out.stdout.strip().splitlines()[-1].strip("[]").split(","))
+    before, after = json.loads(out.stdout.strip().splitlines()[-1])
     assert after == 1
     if (os.cpu_count() or 1) > 1:
         assert before > 1  # what a worker had before: OpenBLAS's own count, one per core
