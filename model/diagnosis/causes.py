@@ -9,9 +9,11 @@ their verdicts on a perturbed world are in docs/validation-field.md):
 ==================  ============================================================  ================
 family              what makes its lines                                          its parameter
 ==================  ============================================================  ================
-``healthy``         numerical floor, a small asymmetry (K_γ ≲ 1.03), 1P < 1 %      —
-``load_sharing``    one planet carrying more or less than its share (pin / tooth   |S| → K_γ
-                    errors, run-out): lines ∝ the load asymmetry |S| (Eq. 106)
+``healthy``         numerical floor, a small asymmetry (K_γ ≲ 1.03 at rated        —
+                    torque), 1P < 1 %
+``load_sharing``    one planet carrying more or less than its share (pin / tooth   S_r → |S|, K_γ
+                    errors, run-out): lines ∝ the load asymmetry |S| (Eq. 106),
+                    which a fixed error makes ∝ 1 / torque (Eq. 117)
 ``torque_ripple``   the rotor's 1P torque ripple: lines ∝ a_1 (Eq. 104)            a_1
 ``looseness``       one, two or all planets loose at degree d (Eq. 75)            planets, d
 ``unexplained``     a broad model: any lines at all                                —
@@ -19,7 +21,11 @@ family              what makes its lines                                        
 
 The asymmetry and the ripple scale linearly (measured: within 2 % up to
 K_γ = 1.3 and a_1 = 10 %), so one simulated member of each gives its whole
-family; looseness has its own members, interpolated in degree. Components
+family. A gearbox's asymmetry is set by its errors, fixed at assembly, and the
+same errors share a light torque worse than a heavy one (the statics are
+linear: |S| T stays constant to 0.1 % from 10 to 100 % of rated on
+paper-2mw), so every asymmetry is parameterised by its value at rated torque
+S_r and the priors are set there; looseness has its own members, interpolated in degree. Components
 whose relative phase is unknown (ripple on top of looseness or asymmetry) add
 in power: T = √(T_a² + T_b²).
 
@@ -61,13 +67,18 @@ FAMILY_PRIOR = {
     "looseness_all": 0.03,
     "unexplained": 0.03,
 }
-#: The load asymmetry |S| (Eq. 106) up to which a gearbox counts as healthy (K_γ ≲ 1.02–1.03), and the
-#: largest considered (K_γ up to 1.5–2).
+#: The load asymmetry at rated torque S_r (Eqs. 106, 117) up to which a gearbox counts as healthy (K_γ ≲ 1.02–1.03
+#: at rated torque), and the largest considered.
 HEALTHY_ASYMMETRY = 0.045
 MAX_ASYMMETRY = 1.5
-#: The prior of the load asymmetry of a healthy fleet: half-normal in |S| with this scale. IEC 61400-4
-#: designs three-planet stages for K_γ = 1.10 and K_γ = 1.1–1.2 is common in service; |S| = 0.3 is
-#: K_γ ≈ 1.1 (one planet light) to 1.2 (one planet heavy), so a K_γ of 1.3 is a 2σ gearbox.
+#: The largest load asymmetry |S| at any torque: one planet of three carrying nothing (δ = (−1, ½, ½): |S| = 3/2,
+#: K_γ = 1.5). A fixed error that would ask for more at a light torque unloads that planet's meshes instead, and the
+#: linear statics of Eq. (117) end there.
+UNLOADED_ASYMMETRY = 1.5
+#: The prior of the load asymmetry of a healthy fleet: half-normal in S_r with this scale. IEC 61400-4
+#: designs three-planet stages for K_γ = 1.10 at rated torque and K_γ = 1.1–1.2 is common in service; |S| = 0.3 is
+#: K_γ ≈ 1.1 (one planet light) to 1.2 (one planet heavy), so a K_γ of 1.3 at rated torque is a 2σ gearbox. At a
+#: lighter torque the same gearboxes share worse (Eq. 117): at a third of rated torque |S| = 0.9 is a 1σ one.
 ASYMMETRY_PRIOR_SCALE = 0.3
 #: The 1P ripple amplitude up to which a gearbox counts as healthy, and the largest considered [-].
 HEALTHY_RIPPLE = 0.01
@@ -423,6 +434,23 @@ def _component(t: Templates, cause: str, scale: float) -> np.ndarray:
     return np.maximum(t.fault[member] - healthy, 0.0) / scale
 
 
+def torque_ratio(gearbox: Any, speed_rpm: float, power_kw: float) -> float:
+    """T / T_rated, the carrier torque at ``power_kw`` [kW] and ``speed_rpm`` [rpm] over the gearbox's rated
+    torque: (P / P_rated)(n_rated / n) [-]."""
+    return (power_kw * 1e3 / gearbox.rated_power_w) * (gearbox.rated_speed_rpm / speed_rpm)
+
+
+def load_ratio(t: Templates) -> float:
+    """T / T_rated of a bank's operating point [-] (:func:`torque_ratio`)."""
+    return torque_ratio(t.bank.gearbox, t.bank.speed_rpm, t.bank.power_kw)
+
+
+def asymmetry_at_torque(rated: np.ndarray, ratio: float) -> np.ndarray:
+    """|S| at a torque of ``ratio`` × rated of a gearbox whose load asymmetry at rated torque is ``rated``
+    (Eq. 117): a fixed error pattern's load deviations scale as 1 / T, up to one planet carrying nothing."""
+    return np.minimum(np.asarray(rated, dtype=float) / max(ratio, 1e-6), UNLOADED_ASYMMETRY)
+
+
 def _power_sum(*parts: np.ndarray) -> np.ndarray:
     return np.sqrt(sum(p**2 for p in parts))
 
@@ -434,7 +462,9 @@ def _asymmetry_component(t: Templates) -> np.ndarray:
 
 
 def linear_family(t: Templates, cause: str) -> FamilyGrid:
-    """healthy, load_sharing or torque_ripple: the healthy member plus scaled asymmetry and ripple lines."""
+    """healthy, load_sharing or torque_ripple: the healthy member plus scaled asymmetry and ripple lines. The
+    asymmetry's points and prior are at rated torque (S_r); the lines are those of its |S| at the bank's torque
+    (Eq. 117)."""
     h = t.index("healthy")[0]
     asym = _asymmetry_component(t)
     ripple = _component(t, "torque_ripple", RIPPLE_P1)
@@ -451,7 +481,8 @@ def linear_family(t: Templates, cause: str) -> FamilyGrid:
     a: np.ndarray
     s, a = np.meshgrid(s_values, a_values, indexing="ij")
     s, a = s.ravel(), a.ravel()
-    fault = _power_sum(t.fault[h][None], s[:, None, None] * asym[None], a[:, None, None] * ripple[None])
+    s_here = asymmetry_at_torque(s, load_ratio(t))
+    fault = _power_sum(t.fault[h][None], s_here[:, None, None] * asym[None], a[:, None, None] * ripple[None])
     g = s.size
     # prior mass of each point: the half-normal densities times the cell each point stands for (a log-spaced
     # axis: the cell is proportional to the value)
@@ -562,10 +593,12 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
     if every:
         asym = _asymmetry_component(t)
         s_values = np.concatenate([[0.0], np.geomspace(HEALTHY_ASYMMETRY, NUISANCE_ASYMMETRY_MAX, 7)])
-        # half-normal prior mass of each point: density × the cell it stands for (log-spaced: ∝ the value)
+        # half-normal prior mass of each point (at rated torque): density × the cell it stands for (log-spaced:
+        # ∝ the value); its lines are those of the bank's torque (Eq. 117)
         cells = np.gradient(s_values)
         s_weights = np.exp(-0.5 * (s_values / ASYMMETRY_PRIOR_SCALE) ** 2) * cells
         s_weights /= s_weights.sum()
+        s_values = asymmetry_at_torque(s_values, load_ratio(t))
     else:
         asym, s_values, s_weights = np.zeros_like(ripple), np.zeros(1), np.ones(1)
     faults, log_prior, parameter = [], [], []

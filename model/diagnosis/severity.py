@@ -37,11 +37,13 @@ from .causes import (
     CausePosterior,
     FamilyPosterior,
     Observation,
+    asymmetry_at_torque,
     blend,
     observe,
     posterior,
     spread_degree,
     templates_of,
+    torque_ratio,
     weighted_median,
 )
 from .planets import locate
@@ -202,13 +204,28 @@ def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: flo
         parameter: dict[str, Any] = {}
         if name == "load_sharing" and fam.weights is not None:
             assert fam.parameter is not None  # posterior() sets a family's parameter grid with its weights
-            s_median = weighted_median(fam.parameter, fam.weights)
-            lo, hi = highest_density_interval(fam.parameter, fam.weights / fam.weights.sum(), INTERVAL_PROBABILITY)
+            # the family's parameter is the asymmetry at rated torque S_r; at the record's torque (the told power,
+            # else the power posterior's most probable) the same errors give |S| = S_r T_rated / T (Eq. 117)
+            rated = weighted_median(fam.parameter, fam.weights)
+            rated_lo, rated_hi = highest_density_interval(
+                fam.parameter, fam.weights / fam.weights.sum(), INTERVAL_PROBABILITY
+            )
+            power_kw = float(post.power_kw[int(np.argmax(post.power_posterior))])
+            ratio = torque_ratio(bank.gearbox, bank.speed_rpm, power_kw)
+            s_median, lo, hi = (float(v) for v in asymmetry_at_torque(np.array([rated, rated_lo, rated_hi]), ratio))
             parameter = {
                 "load_asymmetry": s_median,
                 "load_asymmetry_interval": [lo, hi],
                 "k_gamma": round(sum(k_gamma_range(s_median, n)) / 2, 4),
                 "k_gamma_interval": [round(k_gamma_range(lo, n)[0], 4), round(k_gamma_range(hi, n)[1], 4)],
+                "torque_ratio": round(ratio, 4),
+                "load_asymmetry_at_rated_torque": rated,
+                "load_asymmetry_at_rated_torque_interval": [rated_lo, rated_hi],
+                "k_gamma_at_rated_torque": round(sum(k_gamma_range(rated, n)) / 2, 4),
+                "k_gamma_at_rated_torque_interval": [
+                    round(k_gamma_range(rated_lo, n)[0], 4),
+                    round(k_gamma_range(rated_hi, n)[1], 4),
+                ],
             }
         elif name == "torque_ripple" and fam.weights is not None:
             assert fam.parameter is not None  # posterior() sets a family's parameter grid with its weights

@@ -533,6 +533,7 @@ def test_diagnosis_causes_read_as_an_engineer_reads_them(page, console, artifact
     share = causes["load_sharing"]
     k_lo, k_hi = share["k_gamma_interval"]
     assert f"K_γ {share['k_gamma']:.3f} (90 % interval {k_lo:.3f}–{k_hi:.3f})" in rows["load_sharing"], rows
+    assert f"at {100 * share['torque_ratio']:.0f} % of rated torque" in rows["load_sharing"], rows
     ripple = causes["torque_ripple"]
     assert f"1P ripple {ripple['ripple_1p_percent']:.1f} % of the mean torque" in rows["torque_ripple"], rows
     assert "the planets pass the sensor alike" in rows["healthy"], rows["healthy"]

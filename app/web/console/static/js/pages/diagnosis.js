@@ -141,6 +141,13 @@ function loadSharingFacts(par) {
     if (isPair(par.k_gamma_interval)) {
       text += ` (90 % interval ${fixed(par.k_gamma_interval[0], 3)}–${fixed(par.k_gamma_interval[1], 3)})`;
     }
+    if (isNumber(par.torque_ratio)) text += ` at ${fixed(100 * par.torque_ratio, 0)} % of rated torque`;
+    out.push(text);
+  }
+  if (isNumber(par.k_gamma_at_rated_torque) && isNumber(par.torque_ratio) && par.torque_ratio !== 1) {
+    let text = `K_γ ${fixed(par.k_gamma_at_rated_torque, 3)} at rated torque`;
+    const pair = par.k_gamma_at_rated_torque_interval;
+    if (isPair(pair)) text += ` (${fixed(pair[0], 3)}–${fixed(pair[1], 3)})`;
     out.push(text);
   }
   if (isNumber(par.load_asymmetry)) {
@@ -150,7 +157,9 @@ function loadSharingFacts(par) {
     }
     out.push(text);
   }
-  return [out, ["k_gamma", "k_gamma_interval", "load_asymmetry", "load_asymmetry_interval"]];
+  return [out, ["k_gamma", "k_gamma_interval", "load_asymmetry", "load_asymmetry_interval", "torque_ratio",
+    "k_gamma_at_rated_torque", "k_gamma_at_rated_torque_interval", "load_asymmetry_at_rated_torque",
+    "load_asymmetry_at_rated_torque_interval"]];
 }
 
 function torqueRippleFacts(par) {

@@ -1,0 +1,112 @@
+"""Load sharing follows the torque the way fixed errors make it (docs/model.md Eq. 117).
+
+Pin and tooth errors are fixed at assembly; the mesh deflections they are measured against grow with the torque.
+So one gearbox shares a light torque worse than a heavy one: K_γ falls towards 1 as the torque rises (Bodas &
+Kahraman 2004; Singh 2005; Guo & Keller, NREL GRC). The load-sharing cause is parameterised by the gearbox's load
+asymmetry at rated torque, its prior is set there, and a record at a light torque is weighed against what that
+gearbox shows at its own torque.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from model import Gearbox, ManufacturingErrors, simulate
+from model.diagnosis.analysis import analyze
+from model.diagnosis.causes import UNLOADED_ASYMMETRY, asymmetry_at_torque, torque_ratio
+from model.diagnosis.chain import template_duration
+from model.diagnosis.severity import estimate_severity
+from model.diagnosis.templates import TemplateCache, _load_asymmetry, build_bank
+from model.physics.assembly import assemble
+from model.physics.equilibrium import solve_static
+from model.physics.parameters import OperatingPoint
+
+FS = 5120.0
+#: Planet 1 light: planets 2 and 3 each 0.9 mm behind on their pins and 0.45 mm on their teeth (Eqs. 100, 102).
+#: At rated torque K_γ = 1.08, an ordinary gearbox (the three-planet design value is 1.10); at a quarter of it 1.31.
+LIGHT_PLANET = ManufacturingErrors(
+    pin_tangential_error_m=(0.0, -9e-4, -9e-4), mesh_error_offset_m=(0.0, -4.5e-4, -4.5e-4)
+)
+QUARTER_KW = 500.0
+
+
+def _static_asymmetry(box: Gearbox, speed_rpm: float, power_kw: float) -> tuple[float, float]:
+    """|S| (Eq. 106) and K_γ (Eq. 105) of the static ring-mesh forces at an operating point."""
+    n = box.gears.planets
+    ring = solve_static(assemble(box, OperatingPoint(speed_rpm, power_kw * 1e3), {})).mesh_forces[n:]
+    return _load_asymmetry(ring), float(ring.max() / ring.mean())
+
+
+@pytest.mark.parametrize(
+    "box", [Gearbox(), dataclasses.replace(Gearbox(), planet_mass=3750.0)], ids=["paper-2mw", "heavy-planets"]
+)
+@pytest.mark.parametrize("speed_rpm", [12.0, 8.3871])
+def test_a_fixed_error_pattern_shares_the_load_as_one_over_the_torque(box, speed_rpm):
+    """Eq. 117 against the statics: one error pattern at 25-100 % of rated power has |S| = S_r T_rated / T within
+    1 % (the static problem is linear in the errors over the torque; its mesh stiffness is the mean one), on two
+    gearboxes and at two speeds, and K_γ falls towards 1 as the torque rises."""
+    box = dataclasses.replace(box, errors=LIGHT_PLANET).validate()
+    rated, _ = _static_asymmetry(box, box.rated_speed_rpm, box.rated_power_w / 1e3)
+    k_gammas = []
+    for fraction in (0.25, 0.5, 0.75, 1.0):
+        power_kw = fraction * box.rated_power_w / 1e3
+        measured, k_gamma = _static_asymmetry(box, speed_rpm, power_kw)
+        predicted = float(asymmetry_at_torque(np.array(rated), torque_ratio(box, speed_rpm, power_kw)))
+        assert measured == pytest.approx(predicted, rel=0.01), (fraction, measured, predicted)
+        k_gammas.append(k_gamma)
+    assert all(a > b for a, b in zip(k_gammas, k_gammas[1:], strict=False)), k_gammas
+
+
+def test_no_torque_asks_more_asymmetry_than_an_unloaded_planet():
+    """At a torque too light for the errors, the pattern unloads a planet: |S| stops at one of three carrying
+    nothing (3/2), whatever S_r T_rated / T would ask."""
+    values = asymmetry_at_torque(np.array([0.1, 0.3, 0.6]), 0.1)
+    assert values.tolist() == pytest.approx([1.0, UNLOADED_ASYMMETRY, UNLOADED_ASYMMETRY])
+    assert torque_ratio(Gearbox(), 12.0, 500.0) == pytest.approx(0.25)
+    assert torque_ratio(Gearbox(), 6.0, 1000.0) == pytest.approx(1.0)
+
+
+@pytest.fixture(scope="module")
+def quarter_torque(tmp_path_factory):
+    """The light-planet gearbox's 30 s record at 12 rpm and a quarter of rated power, with the bank there."""
+    bank = build_bank(
+        "paper-2mw",
+        12.0,
+        QUARTER_KW,
+        fs_hz=FS,
+        duration_s=template_duration(12.0),
+        cache=TemplateCache(tmp_path_factory.mktemp("templates")),
+    )
+    result = simulate(Gearbox(errors=LIGHT_PLANET), power_kw=QUARTER_KW, duration_s=30.0)
+    return bank, result
+
+
+@pytest.mark.slow
+def test_a_gearbox_that_shares_well_at_rated_torque_is_not_loose_at_a_quarter_of_it(quarter_torque):
+    """An ordinary gearbox at a quarter of rated torque shares as K_γ 1.31, which at rated torque would be a
+    gearbox of two standard deviations. Its record is load sharing, not looseness, on three 20 dB noise draws:
+    normal, load sharing the first cause, P(looseness) below 0.2 (the estimator that weighed every torque with
+    the rated prior gave 0.31-0.61 and called one draw looseness). The K_γ it reports at rated torque holds the
+    gearbox's own, from the statics at rated torque, and the one at the record's torque holds the record's."""
+    bank, result = quarter_torque
+    box = dataclasses.replace(Gearbox(), errors=LIGHT_PLANET).validate()
+    _, k_gamma_rated = _static_asymmetry(box, 12.0, 2000.0)
+    assert result.static_load_sharing_factor == pytest.approx(1.31, abs=0.01)
+    assert k_gamma_rated == pytest.approx(1.08, abs=0.01)
+    x = result.sensor_acceleration
+    for seed in (1, 2, 3):
+        noisy = x + np.random.default_rng(seed).normal(size=x.size) * np.sqrt(np.mean(x**2)) / 10.0
+        sev = estimate_severity(analyze(noisy, FS, Gearbox(), speed_rpm=12.0, power_kw=QUARTER_KW), bank)
+        causes = {c["cause"]: c for c in sev.causes}
+        assert sev.state == "normal", seed
+        assert sev.causes[0]["cause"] == "load_sharing", (seed, sev.causes[:2])
+        assert causes["looseness"]["probability"] < 0.2, (seed, causes["looseness"]["probability"])
+        parameter = causes["load_sharing"]["parameter"]
+        assert parameter["torque_ratio"] == pytest.approx(0.25)
+        lo, hi = parameter["k_gamma_at_rated_torque_interval"]
+        assert lo <= k_gamma_rated <= hi, (seed, parameter)
+        lo, hi = parameter["k_gamma_interval"]
+        assert lo <= result.static_load_sharing_factor <= hi, (seed, parameter)
