@@ -115,11 +115,21 @@ def evidence_sentences(
     ev.append(text + ".")
     for cause in severity.causes:
         if cause["cause"] == "load_sharing" and cause["probability"] >= 0.1 and cause["parameter"]:
-            lo, hi = cause["parameter"]["k_gamma_interval"]
-            ev.append(
+            parameter = cause["parameter"]
+            lo, hi = parameter["k_gamma_interval"]
+            text = (
                 f"Read as unequal load sharing, the lines mean a load-sharing factor K_γ of {lo:.2f}–{hi:.2f} "
-                f"(one planet light to one planet heavy)."
+                f"(one planet light to one planet heavy)"
             )
+            ratio = parameter.get("torque_ratio")
+            if ratio is not None and abs(ratio - 1.0) > 0.05:
+                # Eq. 117: the same errors share a light torque worse, so say what they mean at rated torque
+                r_lo, r_hi = parameter["k_gamma_at_rated_torque_interval"]
+                text += (
+                    f" at {100 * ratio:.0f} % of rated torque; the same errors make {r_lo:.2f}–{r_hi:.2f} "
+                    f"at rated torque"
+                )
+            ev.append(text + ".")
         if cause["cause"] == "torque_ripple" and cause["probability"] >= 0.1 and cause["parameter"]:
             ev.append(
                 f"Read as rotor torque ripple, the lines mean a 1P ripple of "

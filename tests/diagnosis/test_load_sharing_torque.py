@@ -90,7 +90,8 @@ def test_a_gearbox_that_shares_well_at_rated_torque_is_not_loose_at_a_quarter_of
     gearbox of two standard deviations. Its record is load sharing, not looseness, on three 20 dB noise draws:
     normal, load sharing the first cause, P(looseness) below 0.2 (the estimator that weighed every torque with
     the rated prior gave 0.31-0.61 and called one draw looseness). The K_γ it reports at rated torque holds the
-    gearbox's own, from the statics at rated torque, and the one at the record's torque holds the record's."""
+    gearbox's own, from the statics at rated torque, and the one at the record's torque holds the record's; the
+    evidence says both."""
     bank, result = quarter_torque
     box = dataclasses.replace(Gearbox(), errors=LIGHT_PLANET).validate()
     _, k_gamma_rated = _static_asymmetry(box, 12.0, 2000.0)
@@ -110,3 +111,5 @@ def test_a_gearbox_that_shares_well_at_rated_torque_is_not_loose_at_a_quarter_of
         assert lo <= k_gamma_rated <= hi, (seed, parameter)
         lo, hi = parameter["k_gamma_interval"]
         assert lo <= result.static_load_sharing_factor <= hi, (seed, parameter)
+        said = next(e for e in sev.evidence if e.startswith("Read as unequal load sharing"))
+        assert "at 25 % of rated torque" in said and "at rated torque" in said, said
