@@ -75,6 +75,25 @@ def pytest_collection_modifyitems(items):
     shared = sorted(n for n, c in collections.Counter(item.nodeid for item in items).items() if c > 1)
     if shared:
         raise pytest.UsageError(f"several tests share a node id (pytest-xdist would run one of them): {shared[:5]}")
+    for item in items:
+        if runs_on_postgresql(item):
+            item.add_marker(pytest.mark.postgresql)
+            item.add_marker(pytest.mark.slow)
+
+
+#: The fixtures that start or hand out the session's real PostgreSQL server (tests/support/postgres.py).
+POSTGRESQL_FIXTURES = frozenset({"postgres_url", "fresh_postgres_url"})
+
+
+def runs_on_postgresql(item: pytest.Item) -> bool:
+    """Whether a test runs against the real PostgreSQL server: it needs one of its fixtures, or one of its
+    parameters (a test's own or a fixture's, such as a ``backend`` of ``["sqlite", "postgresql"]``) is
+    ``"postgresql"``. Such tests are the ``postgresql`` tier, and slow: the developer's loop (``-m "not slow"``)
+    runs the embedded default, SQLite, and CI runs both."""
+    if POSTGRESQL_FIXTURES & set(getattr(item, "fixturenames", ())):
+        return True
+    callspec = getattr(item, "callspec", None)
+    return callspec is not None and any(value == "postgresql" for value in callspec.params.values())
 
 
 _REPORTED: set[str] = set()

@@ -231,6 +231,8 @@ class Templates:
     path: np.ndarray
     bands: np.ndarray
     meta: list  # the members' own fields (cause, planets, degree, asymmetry, ...)
+    #: T / T_rated these templates stand for: of a blend, its banks' weighted by their weights; None: the bank's own
+    torque: float | None = None
     # each family grid of these templates, made once (:func:`families`; keyed by ``relative_bands``)
     family_grids: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
@@ -299,6 +301,7 @@ def blend(parts: Sequence[tuple[Templates, float]]) -> Templates:
         path=mix("path"),
         bands=mix("bands"),
         meta=first.meta,
+        torque=sum(load_ratio(t) * w for t, w in parts) / total,
     )
 
 
@@ -441,7 +444,10 @@ def torque_ratio(gearbox: Any, speed_rpm: float, power_kw: float) -> float:
 
 
 def load_ratio(t: Templates) -> float:
-    """T / T_rated of a bank's operating point [-] (:func:`torque_ratio`)."""
+    """T / T_rated the templates stand for [-]: a bank's own operating point's (:func:`torque_ratio`), or a
+    blend's."""
+    if t.torque is not None:
+        return t.torque
     return torque_ratio(t.bank.gearbox, t.bank.speed_rpm, t.bank.power_kw)
 
 
@@ -699,6 +705,7 @@ class CausePosterior:
     degree_posterior: np.ndarray  # mixture: the non-loose families' mass at 0
     power_kw: np.ndarray  # the power grid [kW]
     power_posterior: np.ndarray
+    torque_ratio: np.ndarray  # T / T_rated of each power's templates (Eq. 117) [-]
     eta_posterior: np.ndarray  # over the bank's η grid
     etas: tuple
     goodness: dict[str, Any]
@@ -825,6 +832,7 @@ def posterior(
         modelled_degree_posterior=modelled / max(modelled.sum(), 1e-300),
         power_kw=np.array([p for p, _ in banks]),
         power_posterior=power_post / max(power_post.sum(), 1e-300),
+        torque_ratio=np.array([load_ratio(t) for _, t in banks]),
         eta_posterior=eta_post / max(total_nuisance, 1e-300),
         etas=etas,
         goodness=goodness,

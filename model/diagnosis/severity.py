@@ -43,7 +43,6 @@ from .causes import (
     posterior,
     spread_degree,
     templates_of,
-    torque_ratio,
     weighted_median,
 )
 from .planets import locate
@@ -204,14 +203,14 @@ def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: flo
         parameter: dict[str, Any] = {}
         if name == "load_sharing" and fam.weights is not None:
             assert fam.parameter is not None  # posterior() sets a family's parameter grid with its weights
-            # the family's parameter is the asymmetry at rated torque S_r; at the record's torque (the told power,
-            # else the power posterior's most probable) the same errors give |S| = S_r T_rated / T (Eq. 117)
+            # the family's parameter is the asymmetry at rated torque S_r; at the record's torque (the told power's
+            # templates, else the power posterior's most probable) the same errors give |S| = S_r T_rated / T
+            # (Eq. 117)
             rated = weighted_median(fam.parameter, fam.weights)
             rated_lo, rated_hi = highest_density_interval(
                 fam.parameter, fam.weights / fam.weights.sum(), INTERVAL_PROBABILITY
             )
-            power_kw = float(post.power_kw[int(np.argmax(post.power_posterior))])
-            ratio = torque_ratio(bank.gearbox, bank.speed_rpm, power_kw)
+            ratio = float(post.torque_ratio[int(np.argmax(post.power_posterior))])
             s_median, lo, hi = (float(v) for v in asymmetry_at_torque(np.array([rated, rated_lo, rated_hi]), ratio))
             parameter = {
                 "load_asymmetry": s_median,
