@@ -1738,7 +1738,10 @@ No constant, rule or tolerance of the estimator was chosen on the held-out split
 were measured on the tuning split's seeds, which is why it is one; issue #22's changes (the speed prior and its
 3σ contradiction, the quality thresholds, the state under a poor fit, the headline degree, the 4-turn floor)
 were set on the tests' own simulator records, not on this report's rows of either split, and the one rule
-weighed on this run's rows afterwards (a poor fit read as normal) was not adopted.
+weighed on this run's rows afterwards (a poor fit read as normal) was not adopted. The load asymmetry's
+dependence on the torque (docs/model.md Eq. 117) comes from the statics and moves the prior's scale to the
+rated torque its source gives it; its effect on the tuning split is in docs/notes/load-sharing-torque.md, and
+no constant was set on it.
 {"This is a `--quick` run: a few records per kind, the intervals too wide to show any goal." if quick else ""}
 
 The templates are the nominal gearbox's (ideal: docs/model.md §12 with every error zero). Every record of the

@@ -23,7 +23,7 @@ The asymmetry and the ripple scale linearly (measured: within 2 % up to
 K_γ = 1.3 and a_1 = 10 %), so one simulated member of each gives its whole
 family. A gearbox's asymmetry is set by its errors, fixed at assembly, and the
 same errors share a light torque worse than a heavy one (the statics are
-linear: |S| T stays constant to 0.1 % from 10 to 100 % of rated on
+linear: |S| T stays constant to 0.6 % from 10 to 100 % of rated on
 paper-2mw), so every asymmetry is parameterised by its value at rated torque
 S_r and the priors are set there; looseness has its own members, interpolated in degree. Components
 whose relative phase is unknown (ripple on top of looseness or asymmetry) add
