@@ -79,8 +79,13 @@ def pytest_collection_modifyitems(items):
         if runs_on_postgresql(item):
             item.add_marker(pytest.mark.postgresql)
             item.add_marker(pytest.mark.slow)
+        if SERVICE_FIXTURES & set(getattr(item, "fixturenames", ())) or item.get_closest_marker("service"):
+            item.add_marker(pytest.mark.service)
+            item.add_marker(pytest.mark.slow)
 
 
+#: The fixtures a running service is made of (tests/support/service.py): its warm data directory, or the service.
+SERVICE_FIXTURES = frozenset({"warm_data_dir", "make_service"})
 #: The fixtures that start or hand out the session's real PostgreSQL server (tests/support/postgres.py).
 POSTGRESQL_FIXTURES = frozenset({"postgres_url", "fresh_postgres_url"})
 

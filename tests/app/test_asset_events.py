@@ -11,6 +11,9 @@ import pytest
 from tests.app.test_service_auth import KeyRing
 from tests.support.service import start_service
 
+#: a running service (its worker pool, receivers, nodes): the service tier, slow (tests/conftest.py)
+pytestmark = pytest.mark.service
+
 EVENT = {"type": "bearing_replaced", "at": "2026-11-03T08:00:00Z", "note": "planet 2 bearing, work order 4471"}
 
 

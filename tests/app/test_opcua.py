@@ -16,6 +16,9 @@ from tests.app.test_service_auth import KeyRing
 from tests.support.fleet import LATEST, Asset, seed_fleet
 from tests.support.service import free_port, start_service
 
+#: a running service (its worker pool, receivers, nodes): the service tier, slow (tests/conftest.py)
+pytestmark = pytest.mark.service
+
 pytest.importorskip("asyncua", reason="the opcua extra is part of the test extra")
 
 from asyncua import Client, ua  # noqa: E402

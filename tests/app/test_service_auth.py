@@ -33,6 +33,9 @@ import pytest
 from tests.support import PROJECT_ROOT
 from tests.support.service import post_record, wait_ready
 
+#: a running service (its worker pool, receivers, nodes): the service tier, slow (tests/conftest.py)
+pytestmark = pytest.mark.service
+
 SHORT_SIMULATION = {"duration_s": 0.5, "fs_hz": 2048, "outputs": ["spectrum"]}
 LONG_SIMULATION = {"duration_s": 20, "fs_hz": 5120, "outputs": ["spectrum"]}
 OPERATIONS_ROUTES = ("/healthz", "/readyz", "/metrics")

@@ -27,6 +27,9 @@ from app.persistence.jobrows import JobKind, JobStatus, new_id, new_template_job
 from app.persistence.sessions import WriteSessions
 from tests.support import PROJECT_ROOT
 
+#: a running service (its worker pool, receivers, nodes): the service tier, slow (tests/conftest.py)
+pytestmark = pytest.mark.service
+
 
 @pytest.fixture
 def shared(fresh_postgres_url):

@@ -26,6 +26,9 @@ from app.persistence.db import AssetRow, DeliveryRow, make_engine, migrate
 from app.persistence.sessions import WriteSessions
 from tests.support.receiver import Receiver
 
+#: a running service (its worker pool, receivers, nodes): the service tier, slow (tests/conftest.py)
+pytestmark = pytest.mark.service
+
 T0 = dt.datetime(2026, 12, 1, 10, 0, tzinfo=dt.UTC)
 
 

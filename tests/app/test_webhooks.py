@@ -18,6 +18,9 @@ from tests.support.process import Server, node_env
 from tests.support.receiver import Receiver
 from tests.support.service import FS_HZ, npy_bytes, poll_job, post_record, start_service
 
+#: a running service (its worker pool, receivers, nodes): the service tier, slow (tests/conftest.py)
+pytestmark = pytest.mark.service
+
 #: white noise: the analysis refuses it (no planet-pass line), after its 202, in well under a second
 NOISE = npy_bytes(np.random.default_rng(20261224).normal(size=int(30 * FS_HZ)))
 

@@ -13,6 +13,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+#: a running service (its worker pool, receivers, nodes): the service tier, slow (tests/conftest.py)
+pytestmark = pytest.mark.service
+
 ROOT = Path(__file__).resolve().parents[2]
 PROBE = (
     "import numpy, json\n"
