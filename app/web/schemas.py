@@ -295,8 +295,8 @@ class Cause(BaseModel):
             "the cause's own estimate: looseness `{loose_planets, loose_planets_probability, degree_percent, "
             "interval_percent, eccentric_distance_mm, beyond_loss_of_contact}`; load_sharing `{k_gamma, "
             "k_gamma_interval, load_asymmetry, load_asymmetry_interval}` at the record's torque, `torque_ratio` "
-            "(that torque over rated) and the same four at rated torque (`k_gamma_at_rated_torque`, …); torque_ripple `{ripple_1p_percent, "
-            "interval_percent}`; unexplained `{best_fit}`"
+            "(that torque over rated) and the same four at rated torque (`k_gamma_at_rated_torque`, …); "
+            "torque_ripple `{ripple_1p_percent, interval_percent}`; unexplained `{best_fit}`"
         ),
         examples=[{"k_gamma": 1.12, "k_gamma_interval": [1.06, 1.2]}],
     )
