@@ -152,7 +152,8 @@ def settings() -> Any:
 
 def max_upload_bytes() -> int:
     """The size limit of a record [bytes]: ``PLANETSCOPE_MAX_UPLOAD_MB`` (default 64) MiB."""
-    return settings().max_upload_bytes
+    limit: int = settings().max_upload_bytes
+    return limit
 
 
 def read_record_file(path: Path, *, format: str | None, channel: str | None, fs_hz: float | None, units: str) -> Any:
@@ -1408,7 +1409,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     _PROGRESS["shown"] = not args.quiet and sys.stderr.isatty()
     try:
-        return args.func(args)
+        status: int = args.func(args)
+        return status
     except InputError as exc:
         # the model names its inputs as the API does (fs_hz); the command line's user typed --fs-hz
         print(f"error: {_flag_for(parser, exc.field)}: {_in_flags(exc.message)}", file=sys.stderr)

@@ -221,9 +221,10 @@ def require(scope: str | None) -> Callable[..., Principal]:
     """
 
     def dependency(request: Request) -> Principal:
-        principal = getattr(request.state, "principal", None)
+        principal: Principal | None = getattr(request.state, "principal", None)
         if principal is None:  # an app mounted without the middleware
-            principal = request.app.state.auth.admit(request)
+            admitted: Principal = request.app.state.auth.admit(request)
+            principal = admitted
         if scope is not None and not principal.has_scope(scope):
             raise Problem(403, f"the key {principal.name!r} lacks the {scope!r} scope this route needs")
         return principal

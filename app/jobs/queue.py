@@ -68,7 +68,7 @@ def ensure_schema(sqlalchemy_url: str) -> bool:
             exists = conn.execute("SELECT to_regclass('procrastinate_jobs')").fetchone()
             if exists is not None and exists[0] is not None:
                 return False
-            conn.execute(SchemaManager.get_schema())  # type: ignore[arg-type]
+            conn.execute(SchemaManager.get_schema())
     return True
 
 

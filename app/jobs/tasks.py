@@ -493,7 +493,8 @@ def template_degree(args: tuple) -> dict[str, Any]:
     from app.core.jsonutil import jsonable
     from model.diagnosis.templates import template_features
 
-    return jsonable(template_features(args))
+    features: dict[str, Any] = jsonable(template_features(args))
+    return features
 
 
 def run_simulation(simulation_id: str, job_id: str, params: dict[str, Any]) -> dict[str, Any]:
@@ -576,4 +577,5 @@ def run_simulation(simulation_id: str, job_id: str, params: dict[str, Any]) -> d
     if fs == int(fs):
         blobs.put(f"{folder}/{simulation_id}.wav", signal_bytes(signal, fs, "wav"))
     blobs.put(f"{folder}/{simulation_id}.json", json.dumps(jsonable(doc), allow_nan=False).encode())
-    return jsonable(doc["summary"])
+    summary: dict[str, Any] = jsonable(doc["summary"])
+    return summary

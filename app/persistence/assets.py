@@ -178,7 +178,8 @@ def rebuild_assets(sessions: Any) -> dict[str, int]:
 
 
 def _noted(session: Session) -> set[str]:
-    return session.info.setdefault(_NOTED, set())
+    noted: set[str] = session.info.setdefault(_NOTED, set())
+    return noted
 
 
 def _note_assets(session: Session, _flush_context: Any) -> None:

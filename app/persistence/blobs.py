@@ -210,7 +210,8 @@ class S3BlobStore:
         from botocore.exceptions import ClientError
 
         try:
-            return self.client.get_object(Bucket=self.bucket, Key=self._name(key))["Body"].read()
+            body: bytes = self.client.get_object(Bucket=self.bucket, Key=self._name(key))["Body"].read()
+            return body
         except ClientError as exc:
             if self._missing(exc):
                 raise BlobMissing(key) from None

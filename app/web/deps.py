@@ -16,7 +16,8 @@ from app.web.database import Database
 
 
 def _settings(request: Request) -> Settings:
-    return request.app.state.settings
+    found: Settings = request.app.state.settings  # app.state is untyped: the application sets it at start
+    return found
 
 
 def _database(request: Request) -> Database:
@@ -24,19 +25,23 @@ def _database(request: Request) -> Database:
 
 
 def _records(request: Request) -> RecordStore:
-    return request.app.state.records
+    found: RecordStore = request.app.state.records  # app.state is untyped: the application sets it at start
+    return found
 
 
 def _blobs(request: Request) -> BlobStore:
-    return request.app.state.blobs
+    found: BlobStore = request.app.state.blobs  # app.state is untyped: the application sets it at start
+    return found
 
 
 def _runner(request: Request) -> JobRunner:
-    return request.app.state.runner
+    found: JobRunner = request.app.state.runner  # app.state is untyped: the application sets it at start
+    return found
 
 
 def _answers(request: Request) -> PostAnswers:
-    return request.app.state.answers
+    found: PostAnswers = request.app.state.answers  # app.state is untyped: the application sets it at start
+    return found
 
 
 SettingsDep = Annotated[Settings, Depends(_settings)]

@@ -110,7 +110,7 @@ class AccessMiddleware:
             nonlocal received
             try:
                 # a client that trickles its body (slowloris) is cut off, not waited for
-                message = await asyncio.wait_for(receive(), idle)
+                message: dict[str, Any] = await asyncio.wait_for(receive(), idle)
             except TimeoutError:
                 raise BodyTimeout(idle) from None
             if message["type"] == "http.request":
@@ -134,7 +134,7 @@ async def observe(request: Request, call_next: Any) -> Response:
     token = logs.request_id.set(request_id)
     started = time.perf_counter()
     try:
-        response = await call_next(request)
+        response: Response = await call_next(request)
     except Exception as exc:  # noqa: BLE001 - last line: never a stack trace to the client
         from app.core.diskspace import insufficient_storage, is_disk_full
 

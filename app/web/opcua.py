@@ -272,7 +272,7 @@ class FleetServer:
 
         ua = _ua()
 
-        server = Server(user_manager=self.user_manager())  # type: ignore[arg-type]
+        server = Server(user_manager=self.user_manager())
         await server.init()
         server.set_endpoint(self.settings.opcua_url or "")
         server.set_server_name("planetscope")
@@ -282,7 +282,7 @@ class FleetServer:
         await server.load_private_key(str(key))
         server.set_security_policy(
             [ua.SecurityPolicyType.Basic256Sha256_SignAndEncrypt, ua.SecurityPolicyType.Basic256Sha256_Sign],
-            permission_ruleset=self.ruleset(),  # type: ignore[arg-type]
+            permission_ruleset=self.ruleset(),
         )
         tokens: list[type] = [ua.UserNameIdentityToken]
         if self.settings.opcua_allow_anonymous:

@@ -55,7 +55,8 @@ def customise(app: Any) -> dict[str, Any]:
             schemas.pop(unused, None)
         add_metadata_schema(doc)
         app.openapi_schema = doc
-    return app.openapi_schema
+    schema: dict[str, Any] = app.openapi_schema
+    return schema
 
 
 #: OpenAPI links from each POST's answers to the routes that follow it (poll, read, cancel): what a client

@@ -139,7 +139,8 @@ def _as_utc(value: Any) -> datetime:
         raise ValueError(f"measured_at must be a datetime or an ISO 8601 string, got {type(value).__name__}")
     if value.tzinfo is None or value.utcoffset() is None:
         value = value.replace(tzinfo=UTC)
-    return value.astimezone(UTC)
+    utc: datetime = value.astimezone(UTC)
+    return utc
 
 
 def _finite_float(value: Any) -> float | None:

@@ -55,7 +55,7 @@ def guarded_protocol(header_timeout_s: float, max_connections: int) -> type:
     """The protocol class for ``uvicorn.run(http=...)`` with these limits."""
 
     class GuardedH11Protocol(H11Protocol):
-        def connection_made(self, transport: Any) -> None:  # type: ignore[override]
+        def connection_made(self, transport: Any) -> None:
             super().connection_made(transport)
             self._header_timer: Any = None
             self._waiting_since: float | None = None

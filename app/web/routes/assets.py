@@ -15,7 +15,7 @@ from pydantic import StringConstraints
 
 from app.access.auth import Principal
 from app.core.problems import Problem, field_problem
-from app.core.times import ServiceTime, in_the_future
+from app.core.times import ServiceTime, in_the_future, in_utc
 from app.jobs.baselines import BaselineProblem, baseline_document, make_baseline
 from app.persistence import conditions
 from app.persistence import repository as repo
@@ -33,7 +33,6 @@ from app.web.routes.common import (
     PROBLEM_RESPONSES,
     decode_cursor,
     encode_cursor,
-    in_utc,
     list_limit,
     wants_png,
 )

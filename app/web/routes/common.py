@@ -14,7 +14,6 @@ from sqlalchemy.orm import Session
 from app.access.auth import Principal
 from app.core.problems import Problem, field_problem
 from app.core.settings import Settings
-from app.core.times import EARLIEST, LATEST, in_utc  # noqa: F401 - the routes' one time rule (app/core/times.py)
 from app.persistence.jobrows import quota_used
 from app.web.schemas import ASSET_PATTERN, Accepted, ProblemDetail
 

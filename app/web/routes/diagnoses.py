@@ -16,7 +16,7 @@ from fastapi.responses import FileResponse, Response, StreamingResponse
 
 from app.access.auth import Principal
 from app.core.problems import Problem, field_problem, input_problem
-from app.core.times import ServiceTime
+from app.core.times import ServiceTime, in_utc
 from app.jobs import tasks
 from app.persistence import repository as repo
 from app.persistence.db import DiagnosisRow
@@ -31,7 +31,6 @@ from app.web.routes.common import (
     PROBLEM_RESPONSES,
     decode_cursor,
     encode_cursor,
-    in_utc,
     list_limit,
     wants_png,
 )
@@ -154,7 +153,8 @@ def _stored_bytes(records: Any, sha: str) -> bytes | None:
     from app.persistence.blobs import BlobMissing
 
     try:
-        return records.get(sha)
+        stored: bytes = records.get(sha)
+        return stored
     except (BlobMissing, ValueError):
         return None
 

@@ -46,7 +46,7 @@ def webhook_document(row: WebhookRow, *, secret: bool = False, deliveries: dict[
         url=row.url,
         events=list(row.events or []),
         asset_ids=row.asset_ids,
-        min_state=row.min_state,  # type: ignore[arg-type]
+        min_state=row.min_state,
         enabled=row.enabled,
         description=row.description,
         created_at=row.created_at,
@@ -58,14 +58,14 @@ def webhook_document(row: WebhookRow, *, secret: bool = False, deliveries: dict[
 
 
 def notification_document(row: NotificationRow) -> Notification:
-    return Notification(id=row.id, type=row.type, asset_id=row.asset_id, timestamp=row.created_at, data=row.data)  # type: ignore[arg-type]
+    return Notification(id=row.id, type=row.type, asset_id=row.asset_id, timestamp=row.created_at, data=row.data)
 
 
 def delivery_document(row: DeliveryRow, note: NotificationRow) -> Delivery:
     return Delivery(
         id=row.id,
         webhook_id=row.webhook_id,
-        status=row.status,  # type: ignore[arg-type]
+        status=row.status,
         attempts=row.attempts,
         next_attempt_at=row.next_attempt_at if row.status == "pending" else None,
         last_attempt_at=row.last_attempt_at,
