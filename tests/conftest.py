@@ -84,8 +84,9 @@ def pytest_collection_modifyitems(items):
             item.add_marker(pytest.mark.slow)
 
 
-#: The fixtures a running service is made of (tests/support/service.py): its warm data directory, or the service.
-SERVICE_FIXTURES = frozenset({"warm_data_dir", "make_service"})
+#: The fixtures a running service is made of (tests/support/service.py): its warm data directory, or the service;
+#: and the modules' own fixtures that start one for all their tests.
+SERVICE_FIXTURES = frozenset({"warm_data_dir", "make_service", "fleet_service", "server", "servers", "cluster"})
 #: The fixtures that start or hand out the session's real PostgreSQL server (tests/support/postgres.py).
 POSTGRESQL_FIXTURES = frozenset({"postgres_url", "fresh_postgres_url"})
 
@@ -98,7 +99,9 @@ def runs_on_postgresql(item: pytest.Item) -> bool:
     if POSTGRESQL_FIXTURES & set(getattr(item, "fixturenames", ())):
         return True
     callspec = getattr(item, "callspec", None)
-    return callspec is not None and any(value == "postgresql" for value in callspec.params.values())
+    return callspec is not None and any(
+        isinstance(value, str) and value == "postgresql" for value in callspec.params.values()
+    )
 
 
 _REPORTED: set[str] = set()

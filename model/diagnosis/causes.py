@@ -71,10 +71,18 @@ FAMILY_PRIOR = {
 #: at rated torque), and the largest considered.
 HEALTHY_ASYMMETRY = 0.045
 MAX_ASYMMETRY = 1.5
-#: The largest load asymmetry |S| at any torque: one planet of three carrying nothing (δ = (−1, ½, ½): |S| = 3/2,
-#: K_γ = 1.5). A fixed error that would ask for more at a light torque unloads that planet's meshes instead, and the
-#: linear statics of Eq. (117) end there.
-UNLOADED_ASYMMETRY = 1.5
+
+
+#: Where the linear statics of Eq. (117) end, as |S|: a light planet's pattern unloads that planet at
+#: δ = (−1, 1/(N−1), …), |S| = N/(N−1) (3/2 for three planets, K_γ = 1.5); a fixed error that would ask for more at a
+#: light torque opens its meshes instead. (A heavy planet's pattern unloads the others only at |S| = N; the lines
+#: are measured linear to K_γ 1.3, and the cap is the smaller end.)
+def unloaded_asymmetry(planets: int) -> float:
+    """N/(N−1): the load asymmetry |S| at which one planet of ``planets`` light planets' pattern carries nothing."""
+    return planets / (planets - 1.0)
+
+
+UNLOADED_ASYMMETRY = unloaded_asymmetry(3)
 #: The prior of the load asymmetry of a healthy fleet: half-normal in S_r with this scale. IEC 61400-4
 #: designs three-planet stages for K_γ = 1.10 at rated torque and K_γ = 1.1–1.2 is common in service; |S| = 0.3 is
 #: K_γ ≈ 1.1 (one planet light) to 1.2 (one planet heavy), so a K_γ of 1.3 at rated torque is a 2σ gearbox. At a
@@ -94,7 +102,8 @@ RIPPLE_PRIOR_SCALE = 0.04
 DEGREE_SCALE_NUISANCE = ((0.6, 0.15), (0.8, 0.2), (1.0, 0.3), (1.25, 0.2), (1.6, 0.15))
 #: The looseness families (one, two, every planet).
 LOOSENESS_FAMILIES = ("looseness_1", "looseness_2", "looseness_all")
-#: The largest load asymmetry |S| tried as a nuisance of every-planet looseness (K_γ ≈ 1.3 with one light planet).
+#: The largest load asymmetry at rated torque S_r tried as a nuisance of every-planet looseness (K_γ ≈ 1.3 with one
+#: light planet at rated torque; at a lighter torque its |S| follows Eq. 117).
 NUISANCE_ASYMMETRY_MAX = 0.9
 #: 1P ripple on top of looseness (a nuisance): the amplitudes tried and their prior weights.
 NUISANCE_RIPPLE = ((0.0, 0.6), (0.01, 0.25), (0.025, 0.15))
@@ -231,8 +240,6 @@ class Templates:
     path: np.ndarray
     bands: np.ndarray
     meta: list  # the members' own fields (cause, planets, degree, asymmetry, ...)
-    #: T / T_rated these templates stand for: of a blend, its banks' weighted by their weights; None: the bank's own
-    torque: float | None = None
     # each family grid of these templates, made once (:func:`families`; keyed by ``relative_bands``)
     family_grids: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
@@ -301,7 +308,6 @@ def blend(parts: Sequence[tuple[Templates, float]]) -> Templates:
         path=mix("path"),
         bands=mix("bands"),
         meta=first.meta,
-        torque=sum(load_ratio(t) * w for t, w in parts) / total,
     )
 
 
@@ -439,22 +445,24 @@ def _component(t: Templates, cause: str, scale: float) -> np.ndarray:
 
 def torque_ratio(gearbox: Any, speed_rpm: float, power_kw: float) -> float:
     """T / T_rated, the carrier torque at ``power_kw`` [kW] and ``speed_rpm`` [rpm] over the gearbox's rated
-    torque: (P / P_rated)(n_rated / n) [-]."""
+    torque: (P / P_rated)(n_rated / n) [-]. A bank is at a positive power (the grid's lowest is 5 % of rated)."""
+    if not (power_kw > 0 and speed_rpm > 0):
+        raise ValueError(f"a torque ratio needs a positive power and speed, got {power_kw} kW at {speed_rpm} rpm")
     return (power_kw * 1e3 / gearbox.rated_power_w) * (gearbox.rated_speed_rpm / speed_rpm)
 
 
 def load_ratio(t: Templates) -> float:
-    """T / T_rated the templates stand for [-]: a bank's own operating point's (:func:`torque_ratio`), or a
-    blend's."""
-    if t.torque is not None:
-        return t.torque
+    """T / T_rated of the templates' bank [-] (:func:`torque_ratio`). A blend of banks (:func:`blend`) keeps its
+    first bank's members, so its asymmetry lines per unit |S| are its banks' mixed lines over that bank's |S|: with
+    that bank's torque, S_r gives each bank's own lines at S_r, mixed, exactly."""
     return torque_ratio(t.bank.gearbox, t.bank.speed_rpm, t.bank.power_kw)
 
 
-def asymmetry_at_torque(rated: np.ndarray, ratio: float) -> np.ndarray:
-    """|S| at a torque of ``ratio`` × rated of a gearbox whose load asymmetry at rated torque is ``rated``
-    (Eq. 117): a fixed error pattern's load deviations scale as 1 / T, up to one planet carrying nothing."""
-    return np.minimum(np.asarray(rated, dtype=float) / max(ratio, 1e-6), UNLOADED_ASYMMETRY)
+def asymmetry_at_torque(rated: np.ndarray, ratio: float, planets: int = 3) -> np.ndarray:
+    """|S| at a torque of ``ratio`` × rated of a gearbox of ``planets`` planets whose load asymmetry at rated
+    torque is ``rated`` (Eq. 117): a fixed error pattern's load deviations scale as 1 / T, up to one planet
+    carrying nothing (:func:`unloaded_asymmetry`)."""
+    return np.minimum(np.asarray(rated, dtype=float) / ratio, unloaded_asymmetry(planets))
 
 
 def _power_sum(*parts: np.ndarray) -> np.ndarray:
@@ -487,7 +495,7 @@ def linear_family(t: Templates, cause: str) -> FamilyGrid:
     a: np.ndarray
     s, a = np.meshgrid(s_values, a_values, indexing="ij")
     s, a = s.ravel(), a.ravel()
-    s_here = asymmetry_at_torque(s, load_ratio(t))
+    s_here = asymmetry_at_torque(s, load_ratio(t), t.bank.gearbox.gears.planets)
     fault = _power_sum(t.fault[h][None], s_here[:, None, None] * asym[None], a[:, None, None] * ripple[None])
     g = s.size
     # prior mass of each point: the half-normal densities times the cell each point stands for (a log-spaced
@@ -604,7 +612,7 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
         cells = np.gradient(s_values)
         s_weights = np.exp(-0.5 * (s_values / ASYMMETRY_PRIOR_SCALE) ** 2) * cells
         s_weights /= s_weights.sum()
-        s_values = asymmetry_at_torque(s_values, load_ratio(t))
+        s_values = asymmetry_at_torque(s_values, load_ratio(t), t.bank.gearbox.gears.planets)
     else:
         asym, s_values, s_weights = np.zeros_like(ripple), np.zeros(1), np.ones(1)
     faults, log_prior, parameter = [], [], []
@@ -690,6 +698,9 @@ class FamilyPosterior:
     probability: float = 0.0
     parameter: np.ndarray | None = None  # the grid of the family's parameter
     weights: np.ndarray | None = None  # its posterior on that grid (marginal over η, nuisance, power)
+    # healthy, load_sharing, torque_ripple: the same for each power of the posterior's grid, (power, parameter);
+    # summed over the powers, ``weights``
+    by_power: np.ndarray | None = None
     best: dict[str, Any] = field(default_factory=dict)
     # looseness: each grid point's posterior (G,) and the template degree it reads
     point_weights: np.ndarray | None = None
@@ -799,6 +810,9 @@ def posterior(
         fam.parameter = values
         point_weights = within.sum(axis=(0, 2))
         fam.weights = np.bincount(inverse, weights=point_weights, minlength=values.size)
+        if not name.startswith("looseness"):
+            at_power = within.sum(axis=2)  # (power, G)
+            fam.by_power = np.stack([np.bincount(inverse, weights=w, minlength=values.size) for w in at_power])
         if grid.effective is not None:
             fam.point_weights, fam.effective = point_weights, grid.effective
         eta_post += fam.probability * within.sum(axis=(0, 1))

@@ -125,10 +125,9 @@ def evidence_sentences(
             if ratio is not None and abs(ratio - 1.0) > 0.05:
                 # Eq. 117: the same errors share a light torque worse, so say what they mean at rated torque
                 r_lo, r_hi = parameter["k_gamma_at_rated_torque_interval"]
-                text += (
-                    f" at {100 * ratio:.0f} % of rated torque; the same errors make {r_lo:.2f}–{r_hi:.2f} "
-                    f"at rated torque"
-                )
+                told = severity.power.get("given", True)
+                where = f"{100 * ratio:.0f} % of rated torque" if told else f"about {100 * ratio:.0f} % of rated torque"
+                text += f" at {where}; the same errors make {r_lo:.2f}–{r_hi:.2f} at rated torque"
             ev.append(text + ".")
         if cause["cause"] == "torque_ripple" and cause["probability"] >= 0.1 and cause["parameter"]:
             ev.append(

@@ -43,6 +43,7 @@ from .causes import (
     posterior,
     spread_degree,
     templates_of,
+    unloaded_asymmetry,
     weighted_median,
 )
 from .planets import locate
@@ -192,6 +193,32 @@ def _looseness_conditional(post: CausePosterior, loose: dict[str, FamilyPosterio
     return out
 
 
+def _asymmetry_at_record_torque(
+    post: CausePosterior, fam: FamilyPosterior, planets: int, rated: tuple[float, float, float]
+) -> tuple[float, float, float, float]:
+    """The load asymmetry |S| at the record's torque (Eq. 117): median and 90 % interval, and the torque ratio
+    T / T_rated they are at. With one power (told), the rated-torque median and interval ``rated`` mapped through its
+    torque; with several, each power's S_r posterior mapped through its own torque and pooled on a log grid, at
+    the load-sharing family's most probable power's torque."""
+    assert fam.parameter is not None and fam.by_power is not None  # posterior() sets both with the weights
+    ratios = post.torque_ratio
+    by_power = fam.by_power
+    top = int(np.argmax(by_power.sum(axis=1)))
+    if ratios.size == 1:
+        median, lo, hi = (float(v) for v in asymmetry_at_torque(np.array(rated), float(ratios[0]), planets))
+        return median, lo, hi, float(ratios[0])
+    positive = fam.parameter[fam.parameter > 0]
+    grid = np.geomspace(positive.min() / ratios.max(), unloaded_asymmetry(planets), 96)
+    log_grid = np.log(grid)
+    mass = np.zeros(grid.size)
+    for ratio, weights in zip(ratios, by_power, strict=True):
+        values = asymmetry_at_torque(fam.parameter, float(ratio), planets)
+        at = np.abs(np.log(np.maximum(values, grid[0]))[:, None] - log_grid[None, :]).argmin(axis=1)
+        np.add.at(mass, at, weights)
+    lo, hi = highest_density_interval(grid, mass / mass.sum(), INTERVAL_PROBABILITY)
+    return weighted_median(grid, mass), lo, hi, float(ratios[top])
+
+
 def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: float | None) -> list[dict[str, Any]]:
     """``severity.causes``: every cause with its probability and its own estimate, most probable first."""
     n = bank.gearbox.gears.planets
@@ -203,15 +230,13 @@ def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: flo
         parameter: dict[str, Any] = {}
         if name == "load_sharing" and fam.weights is not None:
             assert fam.parameter is not None  # posterior() sets a family's parameter grid with its weights
-            # the family's parameter is the asymmetry at rated torque S_r; at the record's torque (the told power's
-            # templates, else the power posterior's most probable) the same errors give |S| = S_r T_rated / T
-            # (Eq. 117)
+            # the family's parameter is the asymmetry at rated torque S_r; at the record's torque the same errors
+            # give |S| = S_r T_rated / T (Eq. 117), over the powers the record may have been at
             rated = weighted_median(fam.parameter, fam.weights)
             rated_lo, rated_hi = highest_density_interval(
                 fam.parameter, fam.weights / fam.weights.sum(), INTERVAL_PROBABILITY
             )
-            ratio = float(post.torque_ratio[int(np.argmax(post.power_posterior))])
-            s_median, lo, hi = (float(v) for v in asymmetry_at_torque(np.array([rated, rated_lo, rated_hi]), ratio))
+            s_median, lo, hi, ratio = _asymmetry_at_record_torque(post, fam, n, (rated, rated_lo, rated_hi))
             parameter = {
                 "load_asymmetry": s_median,
                 "load_asymmetry_interval": [lo, hi],

@@ -90,6 +90,7 @@ def test_banks_through_s3(s3_server, s3_bucket, bank_12rpm):  # noqa: F811
     assert fresh.load("broken") is None
 
 
+@pytest.mark.service
 def test_service_keeps_everything_in_s3(tmp_path, s3_server, s3_bucket, record_bytes, bank_12rpm):  # noqa: F811
     """A service with PLANETSCOPE_BLOB_URL=s3://...: the bank put in the bucket by another node is indexed at
     start-up, a posted record is stored as an object and diagnosed by a worker that reads it from there, the

@@ -21,9 +21,6 @@ from sqlalchemy import event, select
 from app.persistence.assets import NO_DEGREE, STATE_RANK
 from tests.support.fleet import LATEST, Asset, big_fleet, seed_fleet
 
-#: a running service (its worker pool, receivers, nodes): the service tier, slow (tests/conftest.py)
-pytestmark = pytest.mark.service
-
 BIG = 3012
 #: the one alarm of the big fleet: beyond the 2000 assets the console read, and in the middle of the id order
 BIG_ALARM = "WTG-02711"

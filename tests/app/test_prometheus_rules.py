@@ -46,6 +46,7 @@ FLEET = [
 ]
 
 
+@pytest.mark.service
 def test_every_asset_has_its_gauges_and_the_scrape_passes_promtool(tmp_path):
     with start_service(tmp_path / "data", workers=1) as client:
         seed_fleet(client.app.state.writer, FLEET)

@@ -40,9 +40,14 @@ def _static_asymmetry(box: Gearbox, speed_rpm: float, power_kw: float) -> tuple[
     return _load_asymmetry(ring), float(ring.max() / ring.mean())
 
 
-@pytest.mark.parametrize(
-    "box", [Gearbox(), dataclasses.replace(Gearbox(), planet_mass=3750.0)], ids=["paper-2mw", "heavy-planets"]
+#: a second gearbox whose statics differ: a sun support four times stiffer (less floating) shares the same errors
+#: worse (|S| 0.26 against 0.23 at rated torque); planet mass, say, would not enter the statics at all
+STIFF_SUN = dataclasses.replace(
+    Gearbox(), sun=dataclasses.replace(Gearbox().sun, support_stiffness=4 * Gearbox().sun.support_stiffness)
 )
+
+
+@pytest.mark.parametrize("box", [Gearbox(), STIFF_SUN], ids=["paper-2mw", "stiff-sun"])
 @pytest.mark.parametrize("speed_rpm", [12.0, 8.3871])
 def test_a_fixed_error_pattern_shares_the_load_as_one_over_the_torque(box, speed_rpm):
     """Eq. 117 against the statics: one error pattern at 25-100 % of rated power has |S| = S_r T_rated / T within
@@ -50,6 +55,8 @@ def test_a_fixed_error_pattern_shares_the_load_as_one_over_the_torque(box, speed
     gearboxes and at two speeds, and K_γ falls towards 1 as the torque rises."""
     box = dataclasses.replace(box, errors=LIGHT_PLANET).validate()
     rated, _ = _static_asymmetry(box, box.rated_speed_rpm, box.rated_power_w / 1e3)
+    nominal, _ = _static_asymmetry(dataclasses.replace(Gearbox(), errors=LIGHT_PLANET), 12.0, 2000.0)
+    assert box.sun == Gearbox().sun or abs(rated / nominal - 1) > 0.05  # the second gearbox's statics differ
     k_gammas = []
     for fraction in (0.25, 0.5, 0.75, 1.0):
         power_kw = fraction * box.rated_power_w / 1e3
@@ -61,12 +68,40 @@ def test_a_fixed_error_pattern_shares_the_load_as_one_over_the_torque(box, speed
 
 
 def test_no_torque_asks_more_asymmetry_than_an_unloaded_planet():
-    """At a torque too light for the errors, the pattern unloads a planet: |S| stops at one of three carrying
-    nothing (3/2), whatever S_r T_rated / T would ask."""
+    """At a torque too light for the errors, the pattern unloads a planet: |S| stops where a light planet of N
+    carries nothing, N/(N−1) (3/2 for three), whatever S_r T_rated / T would ask; and a torque needs a power."""
     values = asymmetry_at_torque(np.array([0.1, 0.3, 0.6]), 0.1)
     assert values.tolist() == pytest.approx([1.0, UNLOADED_ASYMMETRY, UNLOADED_ASYMMETRY])
+    assert UNLOADED_ASYMMETRY == pytest.approx(abs(-1.0 + 0.5 * (np.exp(2j * np.pi / 3) + np.exp(4j * np.pi / 3))))
+    assert asymmetry_at_torque(np.array([0.6]), 0.1, planets=4).tolist() == pytest.approx([4 / 3])
     assert torque_ratio(Gearbox(), 12.0, 500.0) == pytest.approx(0.25)
     assert torque_ratio(Gearbox(), 6.0, 1000.0) == pytest.approx(1.0)
+    with pytest.raises(ValueError):
+        torque_ratio(Gearbox(), 12.0, 0.0)
+
+
+def test_without_the_power_the_asymmetry_at_the_records_torque_pools_the_powers():
+    """Power not told: each power's S_r posterior is read at its own torque. All mass at one power gives that
+    power's |S|, as a told power would; mass split between two gives an interval that holds both."""
+    from types import SimpleNamespace
+
+    from model.diagnosis.severity import _asymmetry_at_record_torque
+
+    rated = np.geomspace(0.045, 1.5, 36)
+    at = int(np.argmin(np.abs(rated - 0.2)))
+    one = np.zeros((2, rated.size))
+    one[1, at] = 1.0
+    post = SimpleNamespace(torque_ratio=np.array([1.0, 0.5]))
+    median, lo, hi, ratio = _asymmetry_at_record_torque(
+        post, SimpleNamespace(parameter=rated, by_power=one), 3, (0, 0, 0)
+    )
+    assert ratio == 0.5 and median == pytest.approx(2 * rated[at], rel=0.04) and lo <= median <= hi
+    split = np.zeros((2, rated.size))
+    split[0, at], split[1, at] = 0.5, 0.5
+    median, lo, hi, _ = _asymmetry_at_record_torque(
+        post, SimpleNamespace(parameter=rated, by_power=split), 3, (0, 0, 0)
+    )
+    assert lo <= rated[at] * 1.04 and hi >= 2 * rated[at] / 1.04, (lo, hi)
 
 
 @pytest.fixture(scope="module")

@@ -144,7 +144,8 @@ function loadSharingFacts(par) {
     if (isNumber(par.torque_ratio)) text += ` at ${fixed(100 * par.torque_ratio, 0)} % of rated torque`;
     out.push(text);
   }
-  if (isNumber(par.k_gamma_at_rated_torque) && isNumber(par.torque_ratio) && par.torque_ratio !== 1) {
+  // as the evidence does: the rated-torque value where the record's torque is more than 5 % from rated
+  if (isNumber(par.k_gamma_at_rated_torque) && isNumber(par.torque_ratio) && Math.abs(par.torque_ratio - 1) > 0.05) {
     let text = `K_γ ${fixed(par.k_gamma_at_rated_torque, 3)} at rated torque`;
     const pair = par.k_gamma_at_rated_torque_interval;
     if (isPair(pair)) text += ` (${fixed(pair[0], 3)}–${fixed(pair[1], 3)})`;
