@@ -16,19 +16,32 @@ def sweep():
 @pytest.fixture(scope="session")
 def template_data_dir(tmp_path_factory):
     """A data directory whose template cache holds the paper-2mw bank at 12 rpm, 2000 kW, 5120 Hz (the bank a
-    record at that point needs: template_duration(12) = 15 s)."""
+    record at that point needs: template_duration(12) = 15 s).
+
+    Built once per run: under pytest-xdist the workers share the run's temporary folder, and the first to get its
+    lock builds the bank there (about 9 s on 2 cores) while the others wait; each worker then gets its own copy."""
+    import fcntl
+    import os
+    import shutil
+
     from model.diagnosis.chain import template_duration
     from model.diagnosis.templates import TemplateCache, build_bank
 
     root = tmp_path_factory.mktemp("data")
-    build_bank(
-        "paper-2mw",
-        12.0,
-        2000.0,
-        fs_hz=5120.0,
-        duration_s=template_duration(12.0),
-        cache=TemplateCache(root / "templates"),
-    )
+    base = tmp_path_factory.getbasetemp()
+    shared = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "shared-session-bank"
+    shared.mkdir(exist_ok=True)
+    with open(shared / "lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        build_bank(  # found in the shared cache when another worker built it first
+            "paper-2mw",
+            12.0,
+            2000.0,
+            fs_hz=5120.0,
+            duration_s=template_duration(12.0),
+            cache=TemplateCache(shared / "templates"),
+        )
+        shutil.copytree(shared / "templates", root / "templates")
     return root
 
 

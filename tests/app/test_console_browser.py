@@ -505,6 +505,18 @@ FUTURE_CAUSE = {
 }
 
 
+#: a load-sharing reading at a quarter of rated torque (docs/model.md Eq. 117): K_γ 1.31 there, 1.08 at rated
+QUARTER_TORQUE_LOAD_SHARING = {
+    "k_gamma": 1.31,
+    "k_gamma_interval": [1.15, 1.54],
+    "torque_ratio": 0.25,
+    "k_gamma_at_rated_torque": 1.08,
+    "k_gamma_at_rated_torque_interval": [1.04, 1.15],
+    "load_asymmetry_at_rated_torque": 0.16,
+    "load_asymmetry_at_rated_torque_interval": [0.11, 0.22],
+}
+
+
 def test_diagnosis_causes_read_as_an_engineer_reads_them(page, console, artifacts):
     """Each cause's estimate in words and rounded numbers (K_γ, the 1P ripple in %, the degree with its 90 %
     interval), never JSON, and wrapped inside the card at a wide and a narrow window; a future cause's
@@ -545,11 +557,15 @@ def test_diagnosis_causes_read_as_an_engineer_reads_them(page, console, artifact
     assert page.evaluate(CAUSES_OVERFLOW_JS) == []
     check_page(page, artifacts, "diagnosis-causes")
 
-    # a future cause, through the same page: its keys in words, its numbers rounded, its long word wrapped
+    # a future cause, through the same page: its keys in words, its numbers rounded, its long word wrapped; and
+    # the load sharing read at a quarter of rated torque, which says what the same errors make at rated torque
     def with_future_cause(route):
         answer = route.fetch()
         body = answer.json()
         body["severity"]["causes"].append(FUTURE_CAUSE)
+        for cause in body["severity"]["causes"]:
+            if cause["cause"] == "load_sharing":
+                cause["parameter"].update(QUARTER_TORQUE_LOAD_SHARING)
         route.fulfill(response=answer, json=body)
 
     page.route(f"**/v1/diagnoses/{diagnosis}", with_future_cause)
@@ -560,6 +576,8 @@ def test_diagnosis_causes_read_as_an_engineer_reads_them(page, console, artifact
         future = page.evaluate(CAUSE_ROWS_JS)["sun_gear_crack"]
         for wanted in ("crack depth: 1.23\xa0mm", "at planets 1 and 3", "tooth interval: 0.123–0.988", "chi2: 3.14"):
             assert wanted in future, future
+        share = page.evaluate(CAUSE_ROWS_JS)["load_sharing"]
+        assert "at 25 % of rated torque" in share and "K_γ 1.080 at rated torque (1.040–1.150)" in share, share
         card = page.locator("#causes").inner_text()
         assert "{" not in card and "}" not in card and '"' not in card, card
         assert page.evaluate(CAUSES_OVERFLOW_JS) == [], f"at {width} px"
