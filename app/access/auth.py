@@ -36,8 +36,8 @@ class Principal:
     """
 
     name: str
-    scopes: tuple
-    assets: tuple
+    scopes: tuple[str, ...]
+    assets: tuple[str, ...]
     anonymous: bool = False
     id: str = ""
 

@@ -56,8 +56,8 @@ class ApiKey:
 
     name: str
     hash: str  # "sha256:<hex>"
-    scopes: tuple
-    assets: tuple  # ("*",) for every asset
+    scopes: tuple[str, ...]
+    assets: tuple[str, ...]  # ("*",) for every asset
     created_at: str
     id: str = ""  # "key_<hex>"; derived from the digest for entries written without one
 
@@ -77,7 +77,7 @@ def key_digest(key: str) -> str:
     return "sha256:" + hashlib.sha256(key.encode("utf-8")).hexdigest()
 
 
-def parse_scopes(text: str) -> tuple:
+def parse_scopes(text: str) -> tuple[str, ...]:
     scopes = tuple(s.strip() for s in text.split(",") if s.strip())
     unknown = [s for s in scopes if s not in SCOPES]
     if not scopes or unknown:
@@ -87,7 +87,7 @@ def parse_scopes(text: str) -> tuple:
     return tuple(sorted(set(scopes), key=SCOPES.index))
 
 
-def parse_assets(text: str) -> tuple:
+def parse_assets(text: str) -> tuple[str, ...]:
     assets = tuple(a.strip() for a in text.split(",") if a.strip())
     if not assets:
         raise KeyStoreError("--assets", "give '*' or a comma-separated list of asset ids")
@@ -102,7 +102,7 @@ def parse_assets(text: str) -> tuple:
 class KeyStore:
     """The keys file: create, list, revoke, verify."""
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike[str]):
         self.path = Path(path)
 
     def load(self) -> list[ApiKey]:

@@ -108,7 +108,7 @@ class DiskFloorMiddleware:
         self.settings = settings
         self.blobs = blobs
 
-    async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
+    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
         if scope["type"] == "http" and stores(scope["method"], scope["path"]):
             why = floor_problem(self.settings, self.blobs)
             if why is not None:

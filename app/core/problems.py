@@ -106,14 +106,14 @@ class Problem(Exception):
 
 
 def field_problem(
-    field: str, message: str, *, status: int = 422, slug: str = "invalid-request", prefix: tuple = ()
+    field: str, message: str, *, status: int = 422, slug: str = "invalid-request", prefix: tuple[Any, ...] = ()
 ) -> Problem:
     """A validation problem naming one field (dotted names become a loc list)."""
     loc = [*prefix, *[int(p) if p.isdigit() else p for p in str(field).split(".")]]
     return Problem(status, f"{field}: {message}", slug=slug, errors=[{"loc": loc, "msg": message}])
 
 
-def input_problem(exc: InputError, *, prefix: tuple = (), slug: str = "invalid-request") -> Problem:
+def input_problem(exc: InputError, *, prefix: tuple[Any, ...] = (), slug: str = "invalid-request") -> Problem:
     return field_problem(exc.field, exc.message, prefix=prefix, slug=slug)
 
 
@@ -151,7 +151,7 @@ def _message(error: dict[str, Any]) -> str:
     return str(error.get("msg", "invalid"))
 
 
-def _loc(item: Any) -> list:
+def _loc(item: Any) -> list[Any]:
     return [p if isinstance(p, (int, str)) else str(p) for p in item]
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Any
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -164,7 +165,7 @@ class Settings(BaseSettings):
         return value
 
     @property
-    def webhook_networks(self) -> tuple:
+    def webhook_networks(self) -> tuple[Any, ...]:
         from app.core.netguard import parse_networks
 
         return parse_networks(self.webhook_allowed_networks)

@@ -20,7 +20,7 @@ class BaselineProblem(InputError):
         super().__init__("diagnosis_ids", message)
         self.diagnosis_ids = list(diagnosis_ids or [])
 
-    def __reduce__(self) -> tuple:
+    def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.message, self.diagnosis_ids))
 
 

@@ -123,7 +123,7 @@ class Deliverer:
         self.lease_s = settings.webhook_timeout_s + 30.0
         self._transport = transport
         self._client: httpx.AsyncClient | None = None
-        self._task: asyncio.Task | None = None
+        self._task: asyncio.Task[Any] | None = None
         self._cadences: dict[Any, float | None] = {}
         self._last_sweep = float("-inf")
 

@@ -52,7 +52,7 @@ class PriorityGate:
         self.reserved = max(0, min(reserved, slots - 1))
         self.busy = 0  # slots held
         self.busy_other = 0  # slots held by non-urgent work
-        self._waiting: list[tuple[int, int, float, asyncio.Future]] = []
+        self._waiting: list[tuple[int, int, float, asyncio.Future[Any]]] = []
         self._seq = itertools.count()
 
     @property
@@ -124,7 +124,7 @@ class WorkerPool:
         self.executor: ProcessPool | None = None
         self.ready = False
         self.replaced = 0  # workers stopped on purpose (cancelled or timed out tasks)
-        self._warm: asyncio.Task | None = None
+        self._warm: asyncio.Task[Any] | None = None
 
     def _new_executor(self) -> ProcessPool:
         # spawn, not fork: the server process has threads (the event loop's executor, database pools)
@@ -176,7 +176,7 @@ class WorkerPool:
         waited = self.gate.oldest_wait_s(URGENT)
         return waited if waited > self.settings.ready_queue_s else None
 
-    async def submit(self, kind: str, fn: Callable, *args: Any, timeout: float | None = None) -> Any:
+    async def submit(self, kind: str, fn: Callable[..., Any], *args: Any, timeout: float | None = None) -> Any:
         """Run ``fn(*args)`` in a worker when a slot is free for work of ``kind``.
 
         Cancelling the awaiting task terminates the worker that runs ``fn`` (pebble replaces it). A worker that

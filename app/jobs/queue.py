@@ -105,7 +105,7 @@ class Queue:
         self.stalled_s = lease_s
         self.app = make_app(sqlalchemy_url)
         self._opened = False
-        self._listener: asyncio.Task | None = None
+        self._listener: asyncio.Task[Any] | None = None
 
     async def open(self) -> None:
         await asyncio.to_thread(ensure_schema, self.url)

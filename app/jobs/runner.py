@@ -104,12 +104,12 @@ class JobRunner:
         #: within about 2 s)
         self.heartbeat_s = min(settings.lease_s / 6.0, 2.0)
         self._claims: dict[str, Claim] = {}
-        self._heartbeat: asyncio.Task | None = None
+        self._heartbeat: asyncio.Task[Any] | None = None
         self._wakeup = asyncio.Event()
         self._finished: dict[str, asyncio.Event] = {}
-        self._tasks: dict[str, asyncio.Task] = {}
+        self._tasks: dict[str, asyncio.Task[Any]] = {}
         self._kinds: dict[str, str] = {}
-        self._dispatcher: asyncio.Task | None = None
+        self._dispatcher: asyncio.Task[Any] | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._stopping = False
 
@@ -306,10 +306,10 @@ class JobRunner:
             self._claims.pop(claim.id, None)
             self.wake()
 
-    def _forget(self, job_id: str) -> Callable[[asyncio.Task], None]:
+    def _forget(self, job_id: str) -> Callable[[asyncio.Task[Any]], None]:
         """The done-callback of a claimed job's task: this node no longer runs it."""
 
-        def forget(_task: asyncio.Task) -> None:
+        def forget(_task: asyncio.Task[Any]) -> None:
             self._tasks.pop(job_id, None)
             self._kinds.pop(job_id, None)
             self._claims.pop(job_id, None)
@@ -461,7 +461,7 @@ class JobRunner:
                 asyncio.ensure_future(self.pool.submit(JobKind.TEMPLATE, tasks.template_degree, args, timeout=timeout))
                 for args in members
             ]
-            results: dict[str, dict] = {}
+            results: dict[str, dict[str, Any]] = {}
             try:
                 for future in asyncio.as_completed(pending):
                     member = await future

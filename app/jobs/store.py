@@ -40,7 +40,7 @@ Sessions = Callable[[], AbstractContextManager[Session]]
 
 def _changed(session: Session, statement: Any) -> int:
     """How many rows an UPDATE changed (its cursor's rowcount)."""
-    return cast(CursorResult, session.execute(statement)).rowcount or 0
+    return cast(CursorResult[Any], session.execute(statement)).rowcount or 0
 
 
 log = logging.getLogger("planetscope.jobs")
@@ -89,7 +89,7 @@ class JobStore:
             job = session.get(JobRow, job_id)
             return job.status if job else None
 
-    def diagnosis_input(self, diagnosis_id: str) -> tuple[str, dict, dict] | None:
+    def diagnosis_input(self, diagnosis_id: str) -> tuple[str, dict[str, Any], dict[str, Any]] | None:
         """The stored record's sha256, the metadata of a diagnosis and its context (asset, measured_at; for a
         re-analysis of a done diagnosis, the baseline its outcome was judged against), or None when it is gone."""
         with self.sessions() as session:

@@ -488,7 +488,7 @@ class JobProgress:
             session.commit()
 
 
-def template_degree(args: tuple) -> dict[str, Any]:
+def template_degree(args: tuple[Any, ...]) -> dict[str, Any]:
     """One degree of a template bank (see :func:`model.diagnosis.templates.template_features`)."""
     from app.core.jsonutil import jsonable
     from model.diagnosis.templates import template_features

@@ -22,13 +22,14 @@ from __future__ import annotations
 import asyncio
 import logging
 import signal
+from typing import Any
 
 from app.core.settings import Settings
 
 log = logging.getLogger("planetscope.worker")
 
 
-def consumer_options(lease_s: float) -> dict:
+def consumer_options(lease_s: float) -> dict[str, Any]:
     """The options of this node's procrastinate consumers (``App.run_worker_async``) for PLANETSCOPE_LEASE_S."""
     return {
         "install_signal_handlers": False,
@@ -71,7 +72,7 @@ async def run_worker(settings: Settings) -> int:
     app = runner.queue.app
     common = consumer_options(settings.lease_s)
     stopper = asyncio.create_task(stop.wait())
-    consumers: list[asyncio.Task] = []
+    consumers: list[asyncio.Task[Any]] = []
     code = 0
     try:
         # deliveries only once the pool is warm: a delivery fetched by a cold worker waits for its warm-up (seconds)

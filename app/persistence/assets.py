@@ -230,7 +230,7 @@ def _forget_noted(session: Session, previous_transaction: Any) -> None:
     outbox.forget_noted(session)
 
 
-def keep_assets(maker: sessionmaker) -> sessionmaker:
+def keep_assets(maker: sessionmaker[Session]) -> sessionmaker[Session]:
     """Make every session of ``maker`` keep the ``assets`` table in step with the diagnoses it writes through
     the ORM (each route, job and command writes diagnoses so). A bulk Core statement on ``diagnoses`` is not
     seen: call :func:`refresh_assets` for its assets in its transaction."""

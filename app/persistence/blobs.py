@@ -123,7 +123,7 @@ def _check_key(key: str) -> str:
 class LocalBlobStore:
     """Blobs as files under ``root`` (the key is the relative path)."""
 
-    def __init__(self, root: str | os.PathLike):
+    def __init__(self, root: str | os.PathLike[str]):
         self.root = Path(root)
         self.url = self.root.resolve().as_uri()
 
@@ -262,7 +262,7 @@ class S3BlobStore:
             return f"unreachable: {type(exc).__name__}"
 
 
-def open_blob_store(url: str | None, data_dir: str | os.PathLike, endpoint_url: str | None = None) -> BlobStore:
+def open_blob_store(url: str | None, data_dir: str | os.PathLike[str], endpoint_url: str | None = None) -> BlobStore:
     """The blob store of ``PLANETSCOPE_BLOB_URL`` (None: the data directory); ValueError for another scheme."""
     if not url:
         return LocalBlobStore(data_dir)

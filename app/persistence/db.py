@@ -41,7 +41,7 @@ def utcnow() -> dt.datetime:
     return dt.datetime.now(dt.UTC)
 
 
-class UTCDateTime(TypeDecorator):
+class UTCDateTime(TypeDecorator[dt.datetime]):
     """A timezone-aware UTC datetime stored as naive UTC (SQLite has no zones; PostgreSQL gets the same)."""
 
     impl = DateTime
@@ -83,10 +83,10 @@ class DiagnosisRow(Base):
     state: Mapped[str | None] = mapped_column(String(16), index=True)  # normal | watch | alarm
     degree_percent: Mapped[float | None] = mapped_column(Float)
     record_sha256: Mapped[str] = mapped_column(ForeignKey("records.sha256"))
-    record_info: Mapped[dict] = mapped_column(JSON)
-    request_metadata: Mapped[dict] = mapped_column(JSON)
-    result: Mapped[dict | None] = mapped_column(JSON)
-    error: Mapped[dict | None] = mapped_column(JSON)
+    record_info: Mapped[dict[str, Any]] = mapped_column(JSON)
+    request_metadata: Mapped[dict[str, Any]] = mapped_column(JSON)
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    error: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     dedup_key: Mapped[str] = mapped_column(String(64), unique=True)  # sha256(asset, measured_at, content)
     idempotency_owner: Mapped[str] = mapped_column(String(64))
     idempotency_key: Mapped[str | None] = mapped_column(String(255))
@@ -94,13 +94,13 @@ class DiagnosisRow(Base):
     template_set_id: Mapped[str | None] = mapped_column(String(64))
     owner: Mapped[str] = mapped_column(String(64))
     #: the earlier outcomes of this record, newest last, each replaced by a re-analysis (planetscope reanalyze)
-    history: Mapped[list | None] = mapped_column(JSON)
+    history: Mapped[list[Any] | None] = mapped_column(JSON)
     #: a correction (POST /v1/diagnoses/{id}/corrections): the diagnosis of the same stored record whose metadata
     #: this one corrects, and the metadata fields it changed; ``superseded_by`` names the correction of this one
     #: (a superseded diagnosis stays readable, but is no longer the asset's reading)
     supersedes: Mapped[str | None] = mapped_column(String(40))
     superseded_by: Mapped[str | None] = mapped_column(String(40))
-    corrected_fields: Mapped[list | None] = mapped_column(JSON)
+    corrected_fields: Mapped[list[Any] | None] = mapped_column(JSON)
     __table_args__ = (
         UniqueConstraint("idempotency_owner", "idempotency_key", name="uq_diagnoses_idempotency"),
         # one correction per diagnosis, whatever the number of nodes correcting it at once (NULLs are distinct)
@@ -132,14 +132,14 @@ class AssetRow(Base):
     #: degree_percent, or app.persistence.assets.NO_DEGREE when there is none: the sort key (below any degree,
     #: never null)
     degree_rank: Mapped[float] = mapped_column(Float)
-    interval_percent: Mapped[list | None] = mapped_column(JSON)
+    interval_percent: Mapped[list[Any] | None] = mapped_column(JSON)
     cause: Mapped[str | None] = mapped_column(String(32))
     cause_probability: Mapped[float | None] = mapped_column(Float)
     #: P(looseness) of the latest done diagnosis (its ``severity.looseness.probability``)
     looseness_probability: Mapped[float | None] = mapped_column(Float, nullable=True)
     #: the asset's condition fused over its records (model.diagnosis.condition; app.persistence.conditions) and
     #: its state: learning, normal, watch or alarm
-    condition: Mapped[dict | None] = mapped_column(JSON, nullable=True)
+    condition: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
     condition_state: Mapped[str | None] = mapped_column(String(16), nullable=True)
     #: the sort key of the condition (app.persistence.conditions.CONDITION_RANK): alarm 4, watch 3, normal 2,
     #: learning 1, not computed 0
@@ -170,9 +170,9 @@ class JobRow(Base):
     kind: Mapped[str] = mapped_column(String(16))  # diagnosis | template | simulation
     status: Mapped[str] = mapped_column(String(16), index=True)  # queued | running | done | failed | cancelled
     progress: Mapped[float] = mapped_column(Float, default=0.0)
-    params: Mapped[dict] = mapped_column(JSON)
+    params: Mapped[dict[str, Any]] = mapped_column(JSON)
     result_url: Mapped[str | None] = mapped_column(String(255))
-    error: Mapped[dict | None] = mapped_column(JSON)
+    error: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     dedup_key: Mapped[str | None] = mapped_column(String(64), index=True)
     depends_on: Mapped[str | None] = mapped_column(String(40), index=True)
     owner: Mapped[str] = mapped_column(String(64))
@@ -208,9 +208,9 @@ class SimulationRow(Base):
     __tablename__ = "simulations"
     id: Mapped[str] = mapped_column(String(40), primary_key=True)
     status: Mapped[str] = mapped_column(String(16))  # pending | done | failed
-    params: Mapped[dict] = mapped_column(JSON)
-    summary: Mapped[dict | None] = mapped_column(JSON)
-    error: Mapped[dict | None] = mapped_column(JSON)
+    params: Mapped[dict[str, Any]] = mapped_column(JSON)
+    summary: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    error: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     job_id: Mapped[str | None] = mapped_column(String(40))
     owner: Mapped[str] = mapped_column(String(64))
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
@@ -227,7 +227,7 @@ class TemplateSetRow(Base):
     power_kw: Mapped[float] = mapped_column(Float)
     fs_hz: Mapped[float] = mapped_column(Float)
     duration_s: Mapped[float] = mapped_column(Float)
-    degrees: Mapped[list] = mapped_column(JSON)
+    degrees: Mapped[list[Any]] = mapped_column(JSON)
     degrees_key: Mapped[str] = mapped_column(Text)
     model_version: Mapped[str] = mapped_column(String(16))
     analysis_version: Mapped[str] = mapped_column(String(16))
@@ -255,9 +255,9 @@ class BaselineRow(Base):
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
     created_by: Mapped[str] = mapped_column(String(64))
     gearbox_hash: Mapped[str] = mapped_column(String(64))
-    selection: Mapped[dict] = mapped_column(JSON)  # how the records were chosen
-    classes: Mapped[dict] = mapped_column(JSON)  # operating class -> ClassBaseline json
-    diagnosis_ids: Mapped[list] = mapped_column(JSON)
+    selection: Mapped[dict[str, Any]] = mapped_column(JSON)  # how the records were chosen
+    classes: Mapped[dict[str, Any]] = mapped_column(JSON)  # operating class -> ClassBaseline json
+    diagnosis_ids: Mapped[list[Any]] = mapped_column(JSON)
     __table_args__ = (UniqueConstraint("asset_id", name="uq_baselines_asset"),)
 
 
@@ -297,7 +297,7 @@ class ConditionEvidenceRow(Base):
     quality: Mapped[str] = mapped_column(String(16))
     #: the degree grid's step [%] (it starts at 0) and the log likelihood at each point (null: no family reaches)
     degree_step: Mapped[float] = mapped_column(Float)
-    log_likelihood: Mapped[list] = mapped_column(JSON)
+    log_likelihood: Mapped[list[Any]] = mapped_column(JSON)
     unexplained_log: Mapped[float] = mapped_column(Float)
     __table_args__ = (
         Index("ix_condition_evidence_asset", "asset_id", "measured_at"),
@@ -333,9 +333,9 @@ class RetiredBaselineRow(Base):
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime)
     created_by: Mapped[str] = mapped_column(String(64))
     gearbox_hash: Mapped[str] = mapped_column(String(64))
-    selection: Mapped[dict] = mapped_column(JSON)
-    classes: Mapped[dict] = mapped_column(JSON)
-    diagnosis_ids: Mapped[list] = mapped_column(JSON)
+    selection: Mapped[dict[str, Any]] = mapped_column(JSON)
+    classes: Mapped[dict[str, Any]] = mapped_column(JSON)
+    diagnosis_ids: Mapped[list[Any]] = mapped_column(JSON)
     retired_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
     __table_args__ = (Index("ix_retired_baselines_asset", "asset_id"),)
 
@@ -349,9 +349,9 @@ class WebhookRow(Base):
     id: Mapped[str] = mapped_column(String(40), primary_key=True)
     url: Mapped[str] = mapped_column(Text)
     #: the notification types it receives (app.persistence.outbox.TYPES)
-    events: Mapped[list] = mapped_column(JSON)
+    events: Mapped[list[Any]] = mapped_column(JSON)
     #: the assets it receives notifications of: ids, or prefixes ending in ``*``; null: every asset
-    asset_ids: Mapped[list | None] = mapped_column(JSON, nullable=True)
+    asset_ids: Mapped[list[Any] | None] = mapped_column(JSON, nullable=True)
     #: asset.state_changed only when the state left or entered is at least this one (normal, watch, alarm)
     min_state: Mapped[str | None] = mapped_column(String(16), nullable=True)
     secret: Mapped[str] = mapped_column(String(80))
@@ -372,7 +372,7 @@ class NotificationRow(Base):
     type: Mapped[str] = mapped_column(String(32))
     asset_id: Mapped[str | None] = mapped_column(String(64), nullable=True)
     created_at: Mapped[dt.datetime] = mapped_column(UTCDateTime, default=utcnow)
-    data: Mapped[dict] = mapped_column(JSON)
+    data: Mapped[dict[str, Any]] = mapped_column(JSON)
     __table_args__ = (
         Index("ix_notifications_created", "created_at", "id"),
         Index("ix_notifications_asset", "asset_id", "created_at"),

@@ -355,7 +355,7 @@ def body_of(row: NotificationRow) -> bytes:
 
 
 def _changed(session: Session, statement: Any) -> int:
-    return cast(CursorResult, session.execute(statement)).rowcount or 0
+    return cast(CursorResult[Any], session.execute(statement)).rowcount or 0
 
 
 def claim_due(session: Session, node: str, now: dt.datetime, lease_s: float, limit: int) -> list[Due]:

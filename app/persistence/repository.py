@@ -40,7 +40,7 @@ from app.persistence.jobrows import ACTIVE, JobKind, JobStatus, active_template_
 Cursor = dict[str, Any]
 
 
-def page(rows: list, limit: int, cursor_of: Callable[[Any], Cursor]) -> tuple[list, Cursor | None]:
+def page(rows: list[Any], limit: int, cursor_of: Callable[[Any], Cursor]) -> tuple[list[Any], Cursor | None]:
     """The first ``limit`` of ``limit + 1`` fetched rows, and the cursor of the next page (None on the last)."""
     if len(rows) > limit:
         rows = rows[:limit]
@@ -349,7 +349,7 @@ def get_diagnosis(session: Session, diagnosis_id: str) -> DiagnosisRow | None:
 
 def list_diagnoses(
     session: Session,
-    assets: tuple,
+    assets: tuple[str, ...],
     asset_id: str | None,
     since: dt.datetime | None,
     until: dt.datetime | None,
@@ -399,7 +399,7 @@ def trend_rows(
 class FleetFilter:
     """What ``GET /v1/assets`` selects: the caller's grants (``("*",)``: all) and the filters (None: any)."""
 
-    assets: tuple = ("*",)
+    assets: tuple[str, ...] = ("*",)
     states: tuple[str, ...] | None = None  # fleet states (app.persistence.assets.STATE_RANK), no_verdict among them
     causes: tuple[str, ...] | None = None  # the most probable cause of the latest diagnosis
     min_degree_percent: float | None = None  # a degree at or above (assets without one are left out)

@@ -13,7 +13,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.persistence.assets import keep_assets
 
 
-def make_sessionmaker(engine: Engine) -> sessionmaker:
+def make_sessionmaker(engine: Engine) -> sessionmaker[Session]:
     """Sessions on ``engine``; each keeps the ``assets`` table in step with the diagnoses it writes
     (:func:`app.persistence.assets.keep_assets`)."""
     return keep_assets(sessionmaker(engine, expire_on_commit=False))

@@ -11,7 +11,7 @@ from app.core.settings import Settings
 from model.errors import InputError
 
 
-def resolve_gearbox_field(spec: Any, prefix: tuple, sensor_angle_deg: float | None = None) -> Any:
+def resolve_gearbox_field(spec: Any, prefix: tuple[Any, ...], sensor_angle_deg: float | None = None) -> Any:
     """A validated :class:`model.physics.parameters.Gearbox` from a request's ``gearbox``; a 422 naming the field."""
     from model.physics.parameters import resolve_gearbox
 
@@ -38,7 +38,7 @@ def check_budget(
     *,
     samples_field: str,
     gearbox_field: str,
-    prefix: tuple,
+    prefix: tuple[Any, ...],
     outputs: Any = (),
 ) -> None:
     """A 422 naming the field when one simulation of this size is over the cost budget (:mod:`app.jobs.cost`)."""

@@ -24,6 +24,6 @@ class Database:
         return await asyncio.to_thread(self._call, self._writers, fn, args)
 
     @staticmethod
-    def _call(sessions: Callable[[], Any], fn: Callable[..., T], args: tuple) -> T:
+    def _call(sessions: Callable[[], Any], fn: Callable[..., T], args: tuple[Any, ...]) -> T:
         with sessions() as session:
             return fn(session, *args)

@@ -60,7 +60,7 @@ class AccessMiddleware:
         self.settings = settings
         self.auth = auth
 
-    async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
+    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
@@ -106,7 +106,7 @@ class AccessMiddleware:
         received = 0
         idle = self.settings.body_idle_timeout_s
 
-        async def limited_receive() -> dict:
+        async def limited_receive() -> dict[str, Any]:
             nonlocal received
             try:
                 # a client that trickles its body (slowloris) is cut off, not waited for
@@ -183,7 +183,7 @@ class MethodsMiddleware:
         self.app = app
         self.routes = routes  # a callable: the application's routes now
 
-    def _allowed(self, scope: dict, path: str) -> set[str] | None:
+    def _allowed(self, scope: dict[str, Any], path: str) -> set[str] | None:
         from starlette.routing import Match
 
         methods: set[str] = set()
@@ -204,7 +204,7 @@ class MethodsMiddleware:
             methods.add("HEAD")
         return methods | {"OPTIONS"}
 
-    async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
+    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
@@ -240,7 +240,7 @@ class MethodsMiddleware:
         if method == "HEAD":
             scope = {**scope, "method": "GET"}
 
-            async def headless(message: dict) -> None:
+            async def headless(message: dict[str, Any]) -> None:
                 if message["type"] == "http.response.body":
                     if message.get("more_body", False):
                         return

@@ -104,8 +104,8 @@ class FleetServer:
         self.ns = 0
         self._assets_node: Any = None
         self._nodes: dict[str, dict[str, Any]] = {}
-        self._seen: dict[str, tuple] = {}
-        self._task: asyncio.Task | None = None
+        self._seen: dict[str, tuple[Any, ...]] = {}
+        self._task: asyncio.Task[Any] | None = None
 
     # -------------------------------------------------------------- access
     def user_manager(self) -> Any:
@@ -132,7 +132,7 @@ class FleetServer:
 
         return KeyUsers()
 
-    def _key_assets(self, key_id: str) -> tuple | None:
+    def _key_assets(self, key_id: str) -> tuple[Any, ...] | None:
         """The assets the key ``key_id`` is granted now, or None when it is gone (revoked) or lost ``read``."""
         try:
             keys = self.auth._keys()
@@ -218,7 +218,7 @@ class FleetServer:
                 if user is None:  # the session's creation and activation (the user manager decides), only
                     return action_type in session_requests
                 if user.role == UserRole.Anonymous:
-                    granted: tuple | None = ("*",) if outer.settings.opcua_allow_anonymous else None
+                    granted: tuple[Any, ...] | None = ("*",) if outer.settings.opcua_allow_anonymous else None
                 else:
                     granted = outer._key_assets(user.name or "")
                 if granted is None:
@@ -315,9 +315,9 @@ class FleetServer:
                 log.exception("the OPC UA address space could not be refreshed")
 
     # -------------------------------------------------------------- the address space
-    def _read(self) -> list[tuple[str, tuple, dict[str, Any]]]:
+    def _read(self) -> list[tuple[str, tuple[Any, ...], dict[str, Any]]]:
         """(asset, its signature, its readings) for every asset of the fleet table whose signature moved."""
-        changed: list[tuple[str, tuple, dict[str, Any]]] = []
+        changed: list[tuple[str, tuple[Any, ...], dict[str, Any]]] = []
         with self.sessionmaker() as session:
             base = set(session.scalars(select(BaselineRow.asset_id)))
             rows = session.execute(

@@ -97,7 +97,7 @@ class OriginMiddleware:
         self.app = app
         self.settings = settings
 
-    def _problem(self, scope: dict) -> Problem | None:
+    def _problem(self, scope: dict[str, Any]) -> Problem | None:
         headers = {k.decode("latin-1").lower(): v.decode("latin-1") for k, v in scope.get("headers", [])}
         raw_host = headers.get("host")
         host = split_host(raw_host) if raw_host is not None else None
@@ -141,7 +141,7 @@ class OriginMiddleware:
             slug="cross-site",
         )
 
-    async def __call__(self, scope: dict, receive: Any, send: Any) -> None:
+    async def __call__(self, scope: dict[str, Any], receive: Any, send: Any) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return

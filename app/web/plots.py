@@ -195,7 +195,7 @@ def _markers(lines: Iterable[Mapping[str, Any]] | None, f_lo: float, f_hi: float
             label = f"{line.get('order', '')} {kind}".strip()
         found.append((hz, kind, str(label)))
     found.sort(key=lambda item: item[0])
-    merged: list[list] = []
+    merged: list[list[Any]] = []
     for hz, kind, label in found:
         if merged and abs(hz - merged[-1][0]) <= _COINCIDENT * max(abs(merged[-1][0]), 1e-12):
             if label:
