@@ -24,40 +24,31 @@ def template_data_dir(tmp_path_factory):
     import os
     import shutil
 
-    from model.diagnosis.chain import template_duration
-    from model.diagnosis.templates import TemplateCache, build_bank
-
     root = tmp_path_factory.mktemp("data")
     base = tmp_path_factory.getbasetemp()
     shared = (base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base) / "shared-session-bank"
     shared.mkdir(exist_ok=True)
     with open(shared / "lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        build_bank(  # found in the shared cache when another worker built it first
-            "paper-2mw",
-            12.0,
-            2000.0,
-            fs_hz=5120.0,
-            duration_s=template_duration(12.0),
-            cache=TemplateCache(shared / "templates"),
-        )
+        session_bank(shared / "templates")  # found in the shared cache when another worker built it first
         shutil.copytree(shared / "templates", root / "templates")
     return root
 
 
-@pytest.fixture(scope="session")
-def bank_12rpm(template_data_dir):
+def session_bank(folder):
+    """The session's bank (paper-2mw, 12 rpm, 2000 kW, 5120 Hz, template_duration(12) = 15 s), from the template
+    cache in ``folder``, built there if it is not."""
     from model.diagnosis.chain import template_duration
     from model.diagnosis.templates import TemplateCache, build_bank
 
     return build_bank(
-        "paper-2mw",
-        12.0,
-        2000.0,
-        fs_hz=5120.0,
-        duration_s=template_duration(12.0),
-        cache=TemplateCache(template_data_dir / "templates"),
+        "paper-2mw", 12.0, 2000.0, fs_hz=5120.0, duration_s=template_duration(12.0), cache=TemplateCache(folder)
     )
+
+
+@pytest.fixture(scope="session")
+def bank_12rpm(template_data_dir):
+    return session_bank(template_data_dir / "templates")
 
 
 @pytest.hookimpl(hookwrapper=True)
