@@ -698,8 +698,8 @@ class FamilyPosterior:
     probability: float = 0.0
     parameter: np.ndarray | None = None  # the grid of the family's parameter
     weights: np.ndarray | None = None  # its posterior on that grid (marginal over η, nuisance, power)
-    # healthy, load_sharing, torque_ripple: the same for each power of the posterior's grid, (power, parameter);
-    # summed over the powers, ``weights``
+    # load_sharing: the same for each power of the posterior's grid, (power, parameter); summed over the powers,
+    # ``weights`` (the cause reads its asymmetry at each power's own torque, Eq. 117)
     by_power: np.ndarray | None = None
     best: dict[str, Any] = field(default_factory=dict)
     # looseness: each grid point's posterior (G,) and the template degree it reads
@@ -810,7 +810,7 @@ def posterior(
         fam.parameter = values
         point_weights = within.sum(axis=(0, 2))
         fam.weights = np.bincount(inverse, weights=point_weights, minlength=values.size)
-        if not name.startswith("looseness"):
+        if name == "load_sharing":
             at_power = within.sum(axis=2)  # (power, G)
             fam.by_power = np.stack([np.bincount(inverse, weights=w, minlength=values.size) for w in at_power])
         if grid.effective is not None:

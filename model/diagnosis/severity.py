@@ -193,6 +193,15 @@ def _looseness_conditional(post: CausePosterior, loose: dict[str, FamilyPosterio
     return out
 
 
+def _k_gamma(median: float, lo: float, hi: float, planets: int) -> tuple[float, list[float]]:
+    """K_γ of an asymmetry |S|'s median and 90 % interval: the middle of the median's range, and from the low
+    end's lightest pattern to the high end's heaviest (:func:`k_gamma_range`)."""
+    return round(sum(k_gamma_range(median, planets)) / 2, 4), [
+        round(k_gamma_range(lo, planets)[0], 4),
+        round(k_gamma_range(hi, planets)[1], 4),
+    ]
+
+
 def _asymmetry_at_record_torque(
     post: CausePosterior, fam: FamilyPosterior, planets: int, rated: tuple[float, float, float]
 ) -> tuple[float, float, float, float]:
@@ -237,19 +246,18 @@ def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: flo
                 fam.parameter, fam.weights / fam.weights.sum(), INTERVAL_PROBABILITY
             )
             s_median, lo, hi, ratio = _asymmetry_at_record_torque(post, fam, n, (rated, rated_lo, rated_hi))
+            k_gamma, k_gamma_interval = _k_gamma(s_median, lo, hi, n)
+            k_gamma_rated, k_gamma_rated_interval = _k_gamma(rated, rated_lo, rated_hi, n)
             parameter = {
                 "load_asymmetry": s_median,
                 "load_asymmetry_interval": [lo, hi],
-                "k_gamma": round(sum(k_gamma_range(s_median, n)) / 2, 4),
-                "k_gamma_interval": [round(k_gamma_range(lo, n)[0], 4), round(k_gamma_range(hi, n)[1], 4)],
+                "k_gamma": k_gamma,
+                "k_gamma_interval": k_gamma_interval,
                 "torque_ratio": round(ratio, 4),
                 "load_asymmetry_at_rated_torque": rated,
                 "load_asymmetry_at_rated_torque_interval": [rated_lo, rated_hi],
-                "k_gamma_at_rated_torque": round(sum(k_gamma_range(rated, n)) / 2, 4),
-                "k_gamma_at_rated_torque_interval": [
-                    round(k_gamma_range(rated_lo, n)[0], 4),
-                    round(k_gamma_range(rated_hi, n)[1], 4),
-                ],
+                "k_gamma_at_rated_torque": k_gamma_rated,
+                "k_gamma_at_rated_torque_interval": k_gamma_rated_interval,
             }
         elif name == "torque_ripple" and fam.weights is not None:
             assert fam.parameter is not None  # posterior() sets a family's parameter grid with its weights
