@@ -278,6 +278,7 @@ def _cmd_diagnose(args: argparse.Namespace) -> int:
             thresholds=thresholds,
             progress=bar,
             speed_uncertainty_percent=args.speed_uncertainty_percent,
+            power_uncertainty_kw=args.power_uncertainty_kw,
         )
     out = {
         "record": {
@@ -389,6 +390,7 @@ CORRECT_FLAGS = {
     "speed_rpm": "--speed-rpm",
     "speed_uncertainty_percent": "--speed-uncertainty-percent",
     "power_kw": "--power-kw",
+    "power_uncertainty_kw": "--power-uncertainty-kw",
     "gearbox": "--gearbox",
     "sensor_angle_deg": "--sensor-angle-deg",
     "format": "--format",
@@ -1179,6 +1181,13 @@ def build_parser() -> argparse.ArgumentParser:
         "are cached under $PLANETSCOPE_DATA_DIR/templates (default ./data).",
     )
     _add_record_options(dia)
+    dia.add_argument(
+        "--power-uncertainty-kw",
+        type=_non_negative,
+        default=None,
+        help="standard uncertainty of --power-kw [kW] (default 5 %% of rated: a SCADA ten-minute mean; give the "
+        "ten-minute standard deviation where SCADA has it); 0 takes it as exact",
+    )
     dia.add_argument("--watch-percent", type=_percent, default=20.0, help="degree from which the state is watch")
     dia.add_argument("--alarm-percent", type=_percent, default=50.0, help="degree from which the state is alarm")
     dia.set_defaults(func=_cmd_diagnose)
@@ -1285,6 +1294,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="standard uncertainty of the speed [%% of it]",
     )
     cor.add_argument("--power-kw", dest="power_kw", type=float, default=None, help="transmitted power [kW]")
+    cor.add_argument(
+        "--power-uncertainty-kw",
+        dest="power_uncertainty_kw",
+        type=float,
+        default=None,
+        help="standard uncertainty of the power [kW]",
+    )
     cor.add_argument("--gearbox", default=None, help="preset name or FILE.json (replaces the gearbox whole)")
     cor.add_argument("--sensor-angle-deg", dest="sensor_angle_deg", type=float, default=None, help="sensor angle [deg]")
     cor.add_argument(

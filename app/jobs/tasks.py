@@ -382,6 +382,7 @@ def run_diagnosis(sha256: str, meta: dict[str, Any], context: dict[str, Any] | N
                 if meta.get("speed_uncertainty_percent") is not None
                 else DEFAULT_SPEED_UNCERTAINTY_PERCENT
             ),
+            power_uncertainty_kw=meta.get("power_uncertainty_kw"),
         )
         request = prepared.bank
         banks = []

@@ -104,8 +104,18 @@ class DiagnosisMetadata(Strict):
         gt=0,
         le=50_000,
         description="transmitted power [kW]; when absent the "
-        "verdict is averaged over 25–100 % of rated power (never assumed rated)",
+        "verdict is averaged over 25–100 % of rated power (never assumed rated). A given power is a measurement "
+        "(a SCADA mean) of uncertainty `power_uncertainty_kw`",
         examples=[2000.0],
+    )
+    power_uncertainty_kw: float | None = Field(
+        None,
+        ge=0,
+        le=50_000,
+        description="standard uncertainty of `power_kw` [kW] (default 5 % of the gearbox's rated power: a SCADA "
+        "ten-minute mean against the record's own span; give the ten-minute standard deviation where SCADA keeps "
+        "it); the torque-dependent causes are weighed over it (docs/model.md Eq. 118); 0 takes the power as exact",
+        examples=[100.0],
     )
     gearbox: dict[str, Any] = Field(
         default_factory=lambda: {"preset": "paper-2mw"},
@@ -221,6 +231,9 @@ class OperatingPointOut(BaseModel):
         None, description="the speed varied enough to smear the high-order reads: the path bands were left out"
     )
     power_kw: float | None = None
+    power_uncertainty_kw: float | None = Field(
+        None, description="standard uncertainty of the told power the verdict weighed [kW] (null: no power told)"
+    )
     carrier_hz: float
     mesh_hz: float
     planet_pass_hz: float

@@ -46,7 +46,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -364,6 +364,10 @@ class FamilyGrid:
     # (dataclasses.replace) must clear ``base`` and ``base_index``
     base: FamilyGrid | None = None
     base_index: tuple | None = None
+    # families with a load-asymmetry axis: each point's S_r (the asymmetry at rated torque whose lines at the
+    # templates' torque it holds, Eq. 117), under the half-normal prior of ASYMMETRY_PRIOR_SCALE; a record whose
+    # torque is not exactly the templates' moves that prior (:func:`torque_prior_shift`)
+    asymmetry: np.ndarray | None = None
 
 
 def _log_gain(obs: Observation, path: np.ndarray) -> np.ndarray:
@@ -465,6 +469,44 @@ def asymmetry_at_torque(rated: np.ndarray, ratio: float, planets: int = 3) -> np
     return np.minimum(np.asarray(rated, dtype=float) / ratio, unloaded_asymmetry(planets))
 
 
+#: Gauss–Hermite nodes over the record's ln torque (Eq. 118): within 1e-5 in log of the integral for σ ≤ 0.4,
+#: 0.01 at the largest σ weighed (1, :data:`model.diagnosis.severity.MAX_TORQUE_LOG_SIGMA`)
+TORQUE_NODES = 21
+
+
+def torque_prior_shift(rated: np.ndarray, log_offset: float, log_sigma: float, nodes: int = TORQUE_NODES) -> np.ndarray:
+    """The change of log prior mass of template points whose lines are those of S_r = ``rated`` at the templates'
+    torque, when the record's torque is the templates' × e^u, u ~ N(``log_offset``, ``log_sigma``²) (docs/model.md
+    Eq. 118): the same lines are then |S| = S_r / ρ_t of a gearbox whose S_r is ``rated`` e^u, so each point weighs
+    E_u[h(S_r e^u) e^u] / h(S_r), h the half-normal density of ASYMMETRY_PRIOR_SCALE (e^u: the Jacobian of |S| at
+    the record's torque). Zero when the torque is the templates' exactly. Gauss–Hermite over u [-]."""
+    rated = np.asarray(rated, dtype=float)
+    if log_offset == 0.0 and log_sigma == 0.0:
+        return np.zeros_like(rated)
+    z, w = _gauss_hermite(nodes)
+    u = log_offset + log_sigma * z
+    scaled = rated[:, None] * np.exp(u)[None, :] / ASYMMETRY_PRIOR_SCALE
+    terms = np.log(w)[None, :] + u[None, :] - 0.5 * scaled**2
+    return _logsumexp(terms, axis=1) + 0.5 * (rated / ASYMMETRY_PRIOR_SCALE) ** 2
+
+
+def rated_asymmetry_nodes(
+    rated: np.ndarray, log_offset: float, log_sigma: float, nodes: int = TORQUE_NODES
+) -> tuple[np.ndarray, np.ndarray]:
+    """What S_r each template point of asymmetry ``rated`` stands for when the record's torque is uncertain (Eq.
+    118): the values S_r e^{u_k} (points, nodes) and their conditional probabilities given the point (rows sum to
+    1). One node of probability 1 when the torque is the templates' exactly."""
+    rated = np.asarray(rated, dtype=float)
+    if log_offset == 0.0 and log_sigma == 0.0:
+        return rated[:, None], np.ones((rated.size, 1))
+    z, w = _gauss_hermite(nodes)
+    u = log_offset + log_sigma * z
+    values = rated[:, None] * np.exp(u)[None, :]
+    log_mass = np.log(w)[None, :] + u[None, :] - 0.5 * (values / ASYMMETRY_PRIOR_SCALE) ** 2
+    mass = np.exp(log_mass - log_mass.max(axis=1, keepdims=True))
+    return values, mass / mass.sum(axis=1, keepdims=True)
+
+
 def _power_sum(*parts: np.ndarray) -> np.ndarray:
     return np.sqrt(sum(p**2 for p in parts))
 
@@ -512,6 +554,7 @@ def linear_family(t: Templates, cause: str) -> FamilyGrid:
         bands=np.broadcast_to(t.bands[h], (g, *t.bands[h].shape)),
         log_prior=log_prior,
         parameter=s if cause != "torque_ripple" else a,
+        asymmetry=s,
     )
 
 
@@ -612,9 +655,11 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
         cells = np.gradient(s_values)
         s_weights = np.exp(-0.5 * (s_values / ASYMMETRY_PRIOR_SCALE) ** 2) * cells
         s_weights /= s_weights.sum()
+        s_rated = s_values
         s_values = asymmetry_at_torque(s_values, load_ratio(t), t.bank.gearbox.gears.planets)
     else:
         asym, s_values, s_weights = np.zeros_like(ripple), np.zeros(1), np.ones(1)
+        s_rated = None
     faults, log_prior, parameter = [], [], []
     for a, weight in NUISANCE_RIPPLE:
         for s_value, s_weight in zip(s_values, s_weights, strict=True):
@@ -629,6 +674,7 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
         log_prior=np.concatenate(log_prior),
         parameter=np.concatenate(parameter),
         effective=np.concatenate([effective] * rep),
+        asymmetry=(None if s_rated is None else np.tile(np.repeat(s_rated, point_prior.size), len(NUISANCE_RIPPLE))),
     )
     if len(scales) > 1:
         # the likelihood on the template degrees alone (the scale only relabels them): the points' template
@@ -727,6 +773,8 @@ class CausePosterior:
     #: looseness families' likelihood at that degree (nuisances marginalised under their priors), mixed by their
     #: priors; −inf where no family reaches. What a record tells a filter over the degree, free of the prior
     degree_log_likelihood: np.ndarray | None = None
+    #: (offset, σ) of ln of the record's torque over the templates' (Eq. 118): (0, 0) when it is theirs exactly
+    torque: tuple[float, float] = (0.0, 0.0)
 
     def probability(self, family: str) -> float:
         fam = self.families.get(family)
@@ -763,15 +811,19 @@ def posterior(
     banks: Sequence[tuple[float, Templates]],
     priors: dict[str, float] | None = None,
     relative_bands: bool = False,
+    torque: tuple[float, float] = (0.0, 0.0),
 ) -> CausePosterior:
     """The causes of a record's lines against one or several banks (one per power when the power is unknown,
     flat prior over them). ``priors``: the families and their priors (default :data:`FAMILY_PRIOR`);
-    ``relative_bands``: the observation's bands are changes since a baseline."""
+    ``relative_bands``: the observation's bands are changes since a baseline; ``torque``: (offset, σ) of ln of
+    the record's torque over the templates' (a told power is a measurement, Eq. 118; one bank only)."""
     priors = priors or FAMILY_PRIOR
     log_power_prior = -math.log(len(banks))
+    if len(banks) > 1:
+        torque = (0.0, 0.0)  # each power's templates are at their own torque: the grid is the uncertainty
     per_power: list[dict[str, tuple[FamilyGrid, np.ndarray]]] = []
     for _, t in banks:
-        grids = {name: grid for name, grid in families(t, relative_bands).items() if name in priors}
+        grids = {name: _at_torque(grid, torque) for name, grid in families(t, relative_bands).items() if name in priors}
         per_power.append({name: (grid, grid_log_likelihood(obs, grid)) for name, grid in grids.items()})
     etas = banks[0][1].etas
     log_eta_prior = -math.log(len(etas))
@@ -851,7 +903,17 @@ def posterior(
         etas=etas,
         goodness=goodness,
         degree_log_likelihood=degree_ll,
+        torque=torque,
     )
+
+
+def _at_torque(grid: FamilyGrid, torque: tuple[float, float]) -> FamilyGrid:
+    """``grid`` with its asymmetry prior moved to the record's torque (Eq. 118), renormalised; itself when the
+    torque is the templates' or the family has no asymmetry axis (the cached grids are never changed)."""
+    if grid.asymmetry is None or torque == (0.0, 0.0):
+        return grid
+    log_prior = grid.log_prior + torque_prior_shift(grid.asymmetry, *torque)
+    return replace(grid, log_prior=log_prior - _logsumexp(log_prior))
 
 
 def _degree_log_likelihood(

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..physics.parameters import Gearbox, ParameterError
 from ..signal.data_quality import check_record
 from .analysis import DEFAULT_SPEED_UNCERTAINTY_PERCENT, Analysis, analyze
@@ -38,6 +39,27 @@ from .templates import (
 TEMPLATE_MIN_DURATION_S = 15.0
 #: The powers a record without its power is matched at, as fractions of rated power [-].
 UNKNOWN_POWER_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
+#: A told power's standard uncertainty when the post gives none [% of rated power]: a SCADA ten-minute mean
+#: against the mean over a 30 s record. Below rated the power follows the wind's turbulence, whose ten-minute
+#: standard deviation SCADA keeps beside the mean (IEC 61400-25; IEC 61400-12-1 bins it), some 5-10 % of rated at a
+#: moderate turbulence intensity; a 30 s mean keeps most of it. Above rated the pitch control holds the power
+#: within a few %. Give the turbine's own (its ten-minute standard deviation) where SCADA has it.
+DEFAULT_POWER_UNCERTAINTY_PERCENT = 5.0
+
+
+def power_uncertainty(gearbox: Gearbox, power_kw: float | None, uncertainty_kw: float | None) -> float | None:
+    """The standard uncertainty of a told power [kW]: ``uncertainty_kw`` as given (0: exact), else
+    :data:`DEFAULT_POWER_UNCERTAINTY_PERCENT` of the gearbox's rated power; None without a told power."""
+    if power_kw is None:
+        return None
+    if uncertainty_kw is not None:
+        if not (uncertainty_kw >= 0 and math.isfinite(uncertainty_kw)):
+            raise InputError(
+                "power_uncertainty_kw",
+                f"must be a finite number ≥ 0 [kW] (0: the power is exact), got {uncertainty_kw!r}",
+            )
+        return float(uncertainty_kw)
+    return DEFAULT_POWER_UNCERTAINTY_PERCENT / 100.0 * gearbox.rated_power_w / 1e3
 
 
 def template_duration(speed_rpm: float) -> float:
@@ -129,14 +151,18 @@ def prepare(
     speed_profile_rpm: np.ndarray | None = None,
     tacho: np.ndarray | None = None,
     speed_uncertainty_percent: float | None = DEFAULT_SPEED_UNCERTAINTY_PERCENT,
+    power_uncertainty_kw: float | None = None,
 ) -> Prepared:
     """Analyse a record [m/s²] and name the template banks its severity needs.
 
     A told ``speed_rpm`` is a measurement of standard uncertainty ``speed_uncertainty_percent`` [% of it]
     (a SCADA ten-minute mean by default; 0 or None: exact), refined from the record's own lines within it.
+    A told ``power_kw`` is one of standard uncertainty ``power_uncertainty_kw`` [kW] (None: the default of
+    :func:`power_uncertainty`; 0: exact); the severity weighs the torque-dependent causes over it (Eq. 118).
     Matching always uses the automatic envelope band (the templates' band); a
     band given here changes the reported features only.
     """
+    sigma_kw = power_uncertainty(gearbox, power_kw, power_uncertainty_kw)  # checked before any work
     checked = check_record(samples, fs_hz)
     samples = checked.samples  # mended where it could be (spikes, short dropouts, offset, drift)
     sigma = None
@@ -166,6 +192,8 @@ def prepare(
         )
         # the same speed, read once: where it came from and how sure it is are the first analysis's
         matching.operating_point.update({k: v for k, v in analysis.operating_point.items() if k.startswith("speed_")})
+    for a in {id(analysis): analysis, id(matching): matching}.values():
+        a.operating_point["power_uncertainty_kw"] = sigma_kw
     record_speed = analysis.operating_point["speed_rpm"]
     rated_kw = gearbox.rated_power_w / 1e3
     powers = [float(power_kw)] if power_kw is not None else [f * rated_kw for f in UNKNOWN_POWER_FRACTIONS]
@@ -247,8 +275,10 @@ def diagnose(
     workers: int | None = None,
     progress: Callable[[float], None] | None = None,
     speed_uncertainty_percent: float | None = DEFAULT_SPEED_UNCERTAINTY_PERCENT,
+    power_uncertainty_kw: float | None = None,
 ) -> Diagnosis:
-    """Analyse a record [m/s²], find or build the template banks of its operating point, estimate the severity."""
+    """Analyse a record [m/s²], find or build the template banks of its operating point, estimate the severity
+    (``power_uncertainty_kw``: :func:`prepare`)."""
     prepared = prepare(
         samples,
         fs_hz,
@@ -259,6 +289,7 @@ def diagnose(
         speed_profile_rpm=speed_profile_rpm,
         tacho=tacho,
         speed_uncertainty_percent=speed_uncertainty_percent,
+        power_uncertainty_kw=power_uncertainty_kw,
     )
     request = prepared.bank
     rated_kw = gearbox.rated_power_w / 1e3

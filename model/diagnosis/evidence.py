@@ -128,6 +128,10 @@ def evidence_sentences(
                 told = severity.power.get("given", True)
                 where = f"{100 * ratio:.0f} % of rated torque" if told else f"about {100 * ratio:.0f} % of rated torque"
                 text += f" at {where}; the same errors make {r_lo:.2f}–{r_hi:.2f} at rated torque"
+                sigma = op.get("power_uncertainty_kw")
+                if told and sigma and op.get("power_kw"):
+                    # Eq. 118: the rated-torque reading carries the told power's uncertainty
+                    text += f" (the power told {op['power_kw']:.0f} ± {sigma:.0f} kW)"
             ev.append(text + ".")
         if cause["cause"] == "torque_ripple" and cause["probability"] >= 0.1 and cause["parameter"]:
             ev.append(

@@ -41,8 +41,10 @@ from .causes import (
     blend,
     observe,
     posterior,
+    rated_asymmetry_nodes,
     spread_degree,
     templates_of,
+    torque_ratio,
     unloaded_asymmetry,
     weighted_median,
 )
@@ -54,6 +56,9 @@ INTERVAL_PROBABILITY = 0.90
 #: like the amplitude, which no record resolves; a no-change line (complex Gaussian, E|Δ|² = spread²) falls below
 #: a tenth of its spread by chance with probability 1 − e^(−1/100) = 1 %
 CHANGE_FLOOR = 0.1
+#: The widest relative uncertainty of a told power's torque that Eq. 118 weighs (σ of ln T): a power told as
+#: 100 ± 100 kW says little more than that there was one.
+MAX_TORQUE_LOG_SIGMA = 1.0
 #: The method, as the answer names it.
 METHOD = (
     "competing causes (healthy, load sharing, 1P torque ripple, looseness of one, two or all planets, "
@@ -228,6 +233,42 @@ def _asymmetry_at_record_torque(
     return weighted_median(grid, mass), lo, hi, float(ratios[top])
 
 
+def _rated_asymmetry(
+    parameter: np.ndarray, weights: np.ndarray, torque: tuple[float, float]
+) -> tuple[float, float, float]:
+    """S_r's median and 90 % interval when the record's torque is the templates' × e^u (Eq. 118): each point's
+    posterior spread over the S_r values its lines stand for (:func:`rated_asymmetry_nodes`), pooled on a log grid."""
+    values, given = rated_asymmetry_nodes(parameter, *torque)
+    mass = (weights[:, None] * given).ravel()
+    values = values.ravel()
+    positive = values[values > 0]
+    grid = np.geomspace(positive.min(), positive.max(), 160)
+    at = np.abs(np.log(np.maximum(values, grid[0]))[:, None] - np.log(grid)[None, :]).argmin(axis=1)
+    pooled = np.bincount(at, weights=mass, minlength=grid.size)
+    lo, hi = highest_density_interval(grid, pooled / pooled.sum(), INTERVAL_PROBABILITY)
+    return weighted_median(grid, pooled), lo, hi
+
+
+def record_torque(
+    analysis: Analysis, banks: Sequence[tuple[float, Sequence[tuple[TemplateBank, float]]]]
+) -> tuple[float, float]:
+    """(offset, σ) of ln of the record's torque over its templates' (docs/model.md Eq. 118), for a told power
+    (one entry of ``banks``): the offset where the templates' point (the banks' weighted torque) is not the told
+    one, σ = ``power_uncertainty_kw`` / ``power_kw`` (at most :data:`MAX_TORQUE_LOG_SIGMA`); (0, 0) without a
+    told power, whose powers are the grid's own."""
+    op = analysis.operating_point
+    power = op.get("power_kw")
+    if power is None or len(banks) != 1 or not power > 0:
+        return (0.0, 0.0)
+    parts = banks[0][1]
+    total = sum(w for _, w in parts)
+    templates = sum(w * torque_ratio(b.gearbox, b.speed_rpm, b.power_kw) for b, w in parts) / total
+    record = torque_ratio(parts[0][0].gearbox, float(op["speed_rpm"]), float(power))
+    sigma = float(op.get("power_uncertainty_kw") or 0.0) / float(power)
+    offset = math.log(record / templates)
+    return (0.0 if abs(offset) < 1e-12 else offset, min(sigma, MAX_TORQUE_LOG_SIGMA))
+
+
 def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: float | None) -> list[dict[str, Any]]:
     """``severity.causes``: every cause with its probability and its own estimate, most probable first."""
     n = bank.gearbox.gears.planets
@@ -246,6 +287,11 @@ def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: flo
                 fam.parameter, fam.weights / fam.weights.sum(), INTERVAL_PROBABILITY
             )
             s_median, lo, hi, ratio = _asymmetry_at_record_torque(post, fam, n, (rated, rated_lo, rated_hi))
+            if post.torque != (0.0, 0.0):
+                # a told power is a measurement (Eq. 118): the lines fix |S| at the templates' torque, and the
+                # record's own torque, hence its S_r, carries the power's uncertainty
+                ratio *= math.exp(post.torque[0])
+                rated, rated_lo, rated_hi = _rated_asymmetry(fam.parameter, fam.weights, post.torque)
             k_gamma, k_gamma_interval = _k_gamma(s_median, lo, hi, n)
             k_gamma_rated, k_gamma_rated_interval = _k_gamma(rated, rated_lo, rated_hi, n)
             parameter = {
@@ -372,7 +418,7 @@ def estimate_severity(
     n_planets = primary.gearbox.gears.planets
     obs = observe(analysis, n_planets)
     _check_planetary_signature(obs)
-    post = posterior(obs, _banks_templates(obs, banks))
+    post = posterior(obs, _banks_templates(obs, banks), torque=record_torque(analysis, banks))
     # the state follows the evidence for looseness among the modelled causes: a record no family explains
     # (``unexplained``) is a statement about the model, reported in the quality and the causes, never a fault
     grid = post.degree_grid

@@ -240,6 +240,7 @@ UPLOADS = [
     ("speed-absurd", upload(GOOD_NPY, speed_rpm=1e6), 422, "speed_rpm"),
     ("power-negative", upload(GOOD_NPY, power_kw=-1), 422, "power_kw"),
     ("power-absurd", upload(GOOD_NPY, power_kw=1e12), 422, "power_kw"),
+    ("power-uncertainty-negative", upload(GOOD_NPY, power_uncertainty_kw=-10), 422, "power_uncertainty_kw"),
     ("units-unknown", upload(GOOD_NPY, units="furlongs"), 422, "units"),
     ("preset-unknown", upload(GOOD_NPY, gearbox={"preset": "no-such-gearbox"}), 422, "gearbox.preset"),
     (

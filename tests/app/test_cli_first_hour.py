@@ -40,6 +40,7 @@ def test_version_answers_with_the_package_and_model_versions(capsys):
         (["analyze", "r.csv", "--fs-hz", "0"], "--fs-hz"),
         (["analyze", "r.csv", "--speed-uncertainty-percent", "-1"], "--speed-uncertainty-percent"),
         (["diagnose", "r.csv", "--alarm-percent", "150"], "--alarm-percent"),
+        (["diagnose", "r.csv", "--power-uncertainty-kw", "-5"], "--power-uncertainty-kw"),
     ],
 )
 def test_a_bad_option_is_refused_by_its_name_with_status_2(argv, flag, capsys):

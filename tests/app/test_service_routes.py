@@ -96,6 +96,8 @@ def test_diagnosis_has_every_api_field(posted):
     # the told 12 rpm refined from the record's lines (the simulated record is at exactly 12 rpm)
     assert op["speed_source"] == "refined" and op["speed_told_rpm"] == 12.0 and not op["speed_contradicted"]
     assert op["speed_rpm"] == pytest.approx(12.0, rel=1e-6) and op["speed_uncertainty_rpm"] < 1e-4
+    # the told power a measurement too: the default, 5 % of rated (docs/model.md Eq. 118)
+    assert op["power_kw"] == 2000.0 and op["power_uncertainty_kw"] == pytest.approx(100.0)
     assert doc["quality"]["level"] == "good" and doc["severity"]["quality"] == doc["quality"]
     assert doc["severity"]["looseness"]["probability"] == next(
         c["probability"] for c in doc["severity"]["causes"] if c["cause"] == "looseness"
@@ -148,6 +150,16 @@ def test_csv_and_wav_records(client, record_bytes, key, filename):
     assert answer.status_code == 201, answer.text
     assert answer.json()["record"]["format"] == key.split("_")[0]
     assert answer.json()["severity"]["state"] == "alarm"
+
+
+def test_a_told_power_uncertainty_is_the_one_weighed(client, record_bytes, posted):
+    """A post's own power uncertainty replaces the default and is reported; 0 takes the power as exact."""
+    for sigma in (40.0, 0.0):
+        answer = post_record(
+            client, record_bytes["npy_loose"], asset_id=f"WTG-PU-{sigma:.0f}", power_uncertainty_kw=sigma
+        )
+        assert answer.status_code == 201, answer.text
+        assert answer.json()["operating_point"]["power_uncertainty_kw"] == sigma
 
 
 def test_speed_estimated_when_absent(client, record_bytes):

@@ -148,3 +148,90 @@ def test_a_gearbox_that_shares_well_at_rated_torque_is_not_loose_at_a_quarter_of
         assert lo <= result.static_load_sharing_factor <= hi, (seed, parameter)
         said = next(e for e in sev.evidence if e.startswith("Read as unequal load sharing"))
         assert "at 25 % of rated torque" in said and "at rated torque" in said, said
+
+
+# ---------------------------------------------------------------- a told power is a measurement (Eq. 118)
+def test_an_exact_torque_leaves_the_asymmetry_prior_as_it_was():
+    """Eq. 118 at μ = σ = 0 is the identity: no change of prior, one node of probability 1 at S_r itself."""
+    from model.diagnosis.causes import rated_asymmetry_nodes, torque_prior_shift
+
+    rated = np.geomspace(0.045, 1.5, 36)
+    assert np.array_equal(torque_prior_shift(rated, 0.0, 0.0), np.zeros(rated.size))
+    values, given = rated_asymmetry_nodes(rated, 0.0, 0.0)
+    assert np.array_equal(values[:, 0], rated) and np.array_equal(given, np.ones((rated.size, 1)))
+
+
+def test_an_uncertain_torque_moves_the_prior_as_the_half_normal_over_the_torque_says():
+    """Eq. 118 against a direct integral: the prior mass of a point whose lines are |S| = S_r / ρ_t, when the
+    record's ln ρ is ln ρ_t + N(μ, σ²), is ∫ h(S_r e^u) e^u φ(u) du; against h(S_r), to 1e-4 in log (21
+    Gauss–Hermite nodes against a fine trapezoid grid). A record told at more torque than its templates' (μ > 0)
+    makes the large asymmetries less likely."""
+    from model.diagnosis.causes import ASYMMETRY_PRIOR_SCALE, torque_prior_shift
+
+    rated = np.array([0.05, 0.2, 0.5, 1.0])
+    for mu, sigma in ((0.0, 0.2), (0.15, 0.1), (-0.3, 0.4)):
+        u = np.linspace(mu - 9 * sigma, mu + 9 * sigma, 20001)
+        phi = np.exp(-0.5 * ((u - mu) / sigma) ** 2) / (sigma * np.sqrt(2 * np.pi))
+        h = lambda s: np.exp(-0.5 * (s / ASYMMETRY_PRIOR_SCALE) ** 2)  # noqa: E731
+        direct = [np.log(np.trapezoid(h(s * np.exp(u)) * np.exp(u) * phi, u) / h(s)) for s in rated]
+        assert torque_prior_shift(rated, mu, sigma) == pytest.approx(direct, abs=1e-4), (mu, sigma)
+    shift = torque_prior_shift(rated, 0.2, 0.0)
+    assert np.all(np.diff(shift) < 0)
+
+
+def test_the_rated_asymmetry_of_an_uncertain_torque_spreads_over_it():
+    """The rated-torque S_r of a posterior that is all at one template point: exact torque, that point; an
+    offset μ, the point × e^μ; an uncertainty σ = 0.2, an interval about as wide as ±1.645 σ in ln S_r, holding
+    the exact torque's value."""
+    from model.diagnosis.severity import _rated_asymmetry
+
+    rated = np.geomspace(0.045, 1.5, 36)
+    at = int(np.argmin(np.abs(rated - 0.3)))
+    weights = np.zeros(rated.size)
+    weights[at] = 1.0
+    median, lo, hi = _rated_asymmetry(rated, weights, (np.log(1.2), 0.0))
+    assert median == pytest.approx(1.2 * rated[at], rel=0.03) and lo == pytest.approx(hi, rel=0.03)
+    median, lo, hi = _rated_asymmetry(rated, weights, (0.0, 0.2))
+    assert lo < rated[at] < hi
+    assert np.log(hi / lo) == pytest.approx(2 * 1.645 * 0.2, rel=0.35), (lo, hi)
+
+
+@pytest.fixture(scope="module")
+def light_planet_at_1800_kw():
+    """The light-planet gearbox's 30 s record at 12 rpm and 1800 kW, with 20 dB noise."""
+    result = simulate(Gearbox(errors=LIGHT_PLANET), power_kw=1800.0, duration_s=30.0)
+    x = result.sensor_acceleration
+    return x + np.random.default_rng(4).normal(size=x.size) * np.sqrt(np.mean(x**2)) / 10.0
+
+
+def test_a_told_power_between_the_banks_is_read_at_its_own_torque(bank_12rpm, light_planet_at_1800_kw):
+    """A record told at 1800 kW and read against the 2000 kW bank (the nearest the cache holds): its load
+    sharing reports the torque of its told power (0.9 of rated, not the bank's 1.0) and an S_r at rated torque
+    that carries the power's uncertainty (wider than the same record's with the power exact at the bank's)."""
+    from model.diagnosis.chain import power_uncertainty
+
+    told = analyze(light_planet_at_1800_kw, FS, Gearbox(), speed_rpm=12.0, power_kw=1800.0)
+    told.operating_point["power_uncertainty_kw"] = power_uncertainty(Gearbox(), 1800.0, None)
+    assert told.operating_point["power_uncertainty_kw"] == pytest.approx(100.0)  # 5 % of rated
+    at_bank = analyze(light_planet_at_1800_kw, FS, Gearbox(), speed_rpm=12.0, power_kw=2000.0)
+    read = {}
+    for name, analysis in (("told", told), ("at_bank", at_bank)):
+        sev = estimate_severity(analysis, bank_12rpm)
+        read[name] = next(c for c in sev.causes if c["cause"] == "load_sharing")["parameter"]
+    assert read["told"]["torque_ratio"] == pytest.approx(0.9, abs=1e-3)
+    assert read["at_bank"]["torque_ratio"] == pytest.approx(1.0)
+    (lo_t, hi_t), (lo_b, hi_b) = (read[k]["load_asymmetry_at_rated_torque_interval"] for k in ("told", "at_bank"))
+    assert np.log(hi_t / lo_t) > np.log(hi_b / lo_b), read
+    # the same lines: the asymmetry at the record's own torque does not depend on what was told of it
+    assert read["told"]["load_asymmetry"] == pytest.approx(read["at_bank"]["load_asymmetry"], rel=0.05)
+
+
+def test_a_negative_power_uncertainty_is_refused_by_name():
+    from model.diagnosis.chain import power_uncertainty
+    from model.errors import InputError
+
+    with pytest.raises(InputError) as refused:
+        power_uncertainty(Gearbox(), 1000.0, -5.0)
+    assert refused.value.field == "power_uncertainty_kw"
+    assert power_uncertainty(Gearbox(), None, 50.0) is None
+    assert power_uncertainty(Gearbox(), 1000.0, 0.0) == 0.0
