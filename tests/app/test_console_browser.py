@@ -338,6 +338,7 @@ def test_upload_follows_the_job_to_the_diagnosis(page, console, artifacts, recor
         "measured_at",
         "speed_rpm",
         "power_kw",
+        "power_uncertainty_kw",
         "preset",
         "overrides",
         "upload-submit",
@@ -353,6 +354,7 @@ def test_upload_follows_the_job_to_the_diagnosis(page, console, artifacts, recor
     page.get_by_label("Sampling rate [Hz]").fill("50")
     page.get_by_label("Carrier speed [rpm]").fill("12")
     page.get_by_label("Power [kW]").fill("2000")
+    page.get_by_label("Power uncertainty [kW]").fill("80")
     page.get_by_label("Gearbox overrides (JSON)").fill("{not json")
     page.get_by_role("button", name="Diagnose").click()
     expect(page.locator("#overrides-error")).to_contain_text("not a JSON object")  # checked before sending
@@ -371,6 +373,12 @@ def test_upload_follows_the_job_to_the_diagnosis(page, console, artifacts, recor
     assert page.evaluate("window.__xss") is None
     assert page.locator("#record svg, #record img").count() == 0
     console["uploaded"] = page.url.rsplit("/", 1)[-1]
+    uploaded = httpx.get(
+        f"{console['base']}/v1/diagnoses/{console['uploaded']}",
+        headers={"Authorization": f"Bearer {console['keys']['engineer']}"},
+        timeout=30,
+    ).json()
+    assert uploaded["operating_point"]["power_uncertainty_kw"] == 80.0  # the form's, not the default
     console["uploaded_name"] = record.name
 
 

@@ -60,6 +60,9 @@ export async function renderUpload(root) {
       inputMode: "decimal" }), "optional: estimated from the record when empty"),
     power_kw: field("power_kw", "Power [kW]", h("input", { type: "number", name: "power_kw", step: "any",
       inputMode: "decimal" }), "optional: without it the verdict is averaged over 25–100 % of rated power (slower the first time)"),
+    power_uncertainty_kw: field("power_uncertainty_kw", "Power uncertainty [kW]", h("input", { type: "number",
+      name: "power_uncertainty_kw", step: "any", min: 0, inputMode: "decimal" }),
+      "optional: the power's standard uncertainty (default 5 % of rated: a SCADA ten-minute mean; 0: exact)"),
     units: field("units", "Units of the samples", h("select", { name: "units" },
       h("option", { value: "m/s2" }, "m/s²"), h("option", { value: "g" }, "g"))),
     format: field("format", "Format", h("select", { name: "format" }, h("option", { value: "" }, "from the file name"),
@@ -82,7 +85,7 @@ export async function renderUpload(root) {
       f.units.element, f.fs_hz.element),
     h("fieldset", null, h("legend", null, "Where and when"), f.asset_id.element, assetList, f.measured_at.element),
     h("fieldset", null, h("legend", null, "Operating point and gearbox"), f.speed_rpm.element, f.power_kw.element,
-      f.preset.element, f.overrides.element),
+      f.power_uncertainty_kw.element, f.preset.element, f.overrides.element),
     formError, h("div", { class: "actions" }, submit), progressBox);
 
   function clearErrors() {
@@ -117,7 +120,7 @@ export async function renderUpload(root) {
     const at = f.measured_at.control.value;
     if (!at) errors.push(["measured_at", "enter when the record was measured"]);
     else meta.measured_at = `${at.length === 16 ? `${at}:00` : at}Z`;
-    for (const name of ["fs_hz", "speed_rpm", "power_kw"]) {
+    for (const name of ["fs_hz", "speed_rpm", "power_kw", "power_uncertainty_kw"]) {
       const raw = f[name].control.value.trim();
       if (raw === "") continue;
       const value = Number(raw);
