@@ -16,8 +16,8 @@ against the asset's current baseline), so that the condition ends where records 
 
 A baseline set by hand (``PUT /v1/assets/{asset_id}/baseline``) overrides learning; removing it resumes it.
 Slow benign drift: a learned baseline is not moved by later records (a fault's growth would be absorbed with the
-drift); it is learned again after a maintenance event. What drift does to the condition is measured in
-docs/validation-fleet.md.
+drift); it is learned again after a maintenance event. What a seasonal drift of the lines does to the condition
+is not yet measured: the fleet validation's year has none (docs/validation-fleet.md, "What is not simulated").
 """
 
 from __future__ import annotations
