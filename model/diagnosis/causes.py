@@ -50,10 +50,10 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy import special
 
 from ..signal.lines import fault_orders as carrier_fault_orders
 from ..signal.lines import noise_floor
+from .numerics import logsumexp
 from .templates import RIPPLE_P1, TemplateBank
 
 #: Families and their prior probabilities (a choice, documented in docs/severity-notes.md): looseness is
@@ -364,10 +364,11 @@ class FamilyGrid:
     # (dataclasses.replace) must clear ``base`` and ``base_index``
     base: FamilyGrid | None = None
     base_index: tuple | None = None
-    # families with a load-asymmetry axis: each point's S_r (the asymmetry at rated torque whose lines at the
-    # templates' torque it holds, Eq. 117), under the half-normal prior of ASYMMETRY_PRIOR_SCALE; a record whose
-    # torque is not exactly the templates' moves that prior (:func:`torque_prior_shift`)
-    asymmetry: np.ndarray | None = None
+    # families with a load-asymmetry axis: the S_r values of its points (the asymmetry at rated torque whose lines
+    # at the templates' torque a point holds, Eq. 117) and each point's index among them, under the half-normal
+    # prior of ASYMMETRY_PRIOR_SCALE; a record whose torque is not exactly the templates' moves that prior
+    # (:func:`torque_prior_shift`)
+    asymmetry: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def _log_gain(obs: Observation, path: np.ndarray) -> np.ndarray:
@@ -517,6 +518,12 @@ def _asymmetry_component(t: Templates) -> np.ndarray:
     return _component(t, "load_sharing", max(member["asymmetry"], 1e-6))
 
 
+def _values_and_index(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct values of ``points`` and each point's index among them."""
+    values, index = np.unique(points, return_inverse=True)
+    return values, index
+
+
 def linear_family(t: Templates, cause: str) -> FamilyGrid:
     """healthy, load_sharing or torque_ripple: the healthy member plus scaled asymmetry and ripple lines. The
     asymmetry's points and prior are at rated torque (S_r); the lines are those of its |S| at the bank's torque
@@ -554,7 +561,7 @@ def linear_family(t: Templates, cause: str) -> FamilyGrid:
         bands=np.broadcast_to(t.bands[h], (g, *t.bands[h].shape)),
         log_prior=log_prior,
         parameter=s if cause != "torque_ripple" else a,
-        asymmetry=s,
+        asymmetry=_values_and_index(s),
     )
 
 
@@ -674,7 +681,11 @@ def looseness_family(t: Templates, planets: int) -> FamilyGrid | None:
         log_prior=np.concatenate(log_prior),
         parameter=np.concatenate(parameter),
         effective=np.concatenate([effective] * rep),
-        asymmetry=(None if s_rated is None else np.tile(np.repeat(s_rated, point_prior.size), len(NUISANCE_RIPPLE))),
+        asymmetry=(
+            None
+            if s_rated is None
+            else (s_rated, np.tile(np.repeat(np.arange(s_rated.size), point_prior.size), len(NUISANCE_RIPPLE)))
+        ),
     )
     if len(scales) > 1:
         # the likelihood on the template degrees alone (the scale only relabels them): the points' template
@@ -803,7 +814,7 @@ def weighted_median(grid: np.ndarray, weights: np.ndarray) -> float:
 
 
 def _logsumexp(values: np.ndarray, axis: Any = None) -> np.ndarray:
-    return special.logsumexp(values, axis=axis)
+    return logsumexp(values, axis=axis)
 
 
 def posterior(
@@ -912,7 +923,8 @@ def _at_torque(grid: FamilyGrid, torque: tuple[float, float]) -> FamilyGrid:
     torque is the templates' or the family has no asymmetry axis (the cached grids are never changed)."""
     if grid.asymmetry is None or torque == (0.0, 0.0):
         return grid
-    log_prior = grid.log_prior + torque_prior_shift(grid.asymmetry, *torque)
+    values, index = grid.asymmetry
+    log_prior = grid.log_prior + torque_prior_shift(values, *torque)[index]
     return replace(grid, log_prior=log_prior - _logsumexp(log_prior))
 
 

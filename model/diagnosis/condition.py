@@ -83,7 +83,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy import special
+
+from .numerics import logsumexp
 
 #: Prior rate of looseness onset [1/turbine-year]: of the order of the gearbox failure rates reported for
 #: multi-MW turbines (a few in a hundred to a few in ten per turbine-year); a prior, not a fleet statistic
@@ -307,12 +308,7 @@ class _UnexplainedChannel:
 
 def _logsumexp(x: np.ndarray) -> float:
     """log Σ e^x of a 1-D array (−inf when empty or all −inf), without scipy's per-call overhead."""
-    if x.size == 0:
-        return -math.inf
-    top = float(x.max())
-    if not math.isfinite(top):
-        return top
-    return top + math.log(float(np.exp(x - top).sum()))
+    return float(logsumexp(x))
 
 
 def reading_scales(sigma: float | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -584,7 +580,7 @@ class PathFilter:
         per_step = 1.0 / (DEGREE_GRID[1] - DEGREE_GRID[0])
         # the degree now, its posterior and what follows from the paths
         degree_now = np.minimum(np.maximum(R * (now - T0) / DAY_S, 0.0), 100.0)
-        norm = float(np.logaddexp(log_h, special.logsumexp(log_path)))
+        norm = float(np.logaddexp(log_h, logsumexp(log_path)))
         w_path = np.exp(log_path - norm)
         w_h = math.exp(log_h - norm)
         idx = np.clip(np.rint(degree_now * per_step).astype(np.intp), 0, DEGREE_GRID.size - 1)

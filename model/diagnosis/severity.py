@@ -18,7 +18,6 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
-from scipy import special
 
 from ..errors import InputError
 from . import baseline as bl
@@ -48,6 +47,7 @@ from .causes import (
     unloaded_asymmetry,
     weighted_median,
 )
+from .numerics import logsumexp
 from .planets import locate
 from .templates import TemplateBank
 
@@ -189,7 +189,7 @@ def _looseness_conditional(post: CausePosterior, loose: dict[str, FamilyPosterio
     if not names:
         return np.zeros(post.degree_grid.size)
     log_w = np.array([math.log(FAMILY_PRIOR[n]) + loose[n].log_evidence for n in names])
-    share = np.exp(log_w - special.logsumexp(log_w))
+    share = np.exp(log_w - logsumexp(log_w))
     out = np.zeros(post.degree_grid.size)
     for n, w in zip(names, share, strict=True):
         fam = loose[n]
@@ -240,10 +240,12 @@ def _rated_asymmetry(
     posterior spread over the S_r values its lines stand for (:func:`rated_asymmetry_nodes`), pooled on a log grid."""
     values, given = rated_asymmetry_nodes(parameter, *torque)
     mass = (weights[:, None] * given).ravel()
-    values = values.ravel()
-    positive = values[values > 0]
-    grid = np.geomspace(positive.min(), positive.max(), 160)
-    at = np.abs(np.log(np.maximum(values, grid[0]))[:, None] - np.log(grid)[None, :]).argmin(axis=1)
+    log_values = np.log(np.maximum(values.ravel(), 1e-300))
+    lo, hi = float(log_values[values.ravel() > 0].min()), float(log_values.max())
+    size = 160
+    grid = np.exp(np.linspace(lo, hi, size))
+    # each value onto its nearest point of the log-even grid
+    at = np.clip(np.rint((log_values - lo) / max(hi - lo, 1e-300) * (size - 1)), 0, size - 1).astype(int)
     pooled = np.bincount(at, weights=mass, minlength=grid.size)
     lo, hi = highest_density_interval(grid, pooled / pooled.sum(), INTERVAL_PROBABILITY)
     return weighted_median(grid, pooled), lo, hi
@@ -548,10 +550,7 @@ def _over_turns(posts: Sequence[CausePosterior], priors: dict[str, float]) -> tu
     η and power mixtures likewise; and the turns' probabilities P(j). Of the families only ``log_evidence`` (the
     mean over turns) and ``probability`` are kept, and no goodness of fit: a change's answer reads no more."""
     log_z = np.array(
-        [
-            float(special.logsumexp([math.log(priors[f]) + fam.log_evidence for f, fam in p.families.items()]))
-            for p in posts
-        ]
+        [float(logsumexp([math.log(priors[f]) + fam.log_evidence for f, fam in p.families.items()])) for p in posts]
     )
     weight = np.exp(log_z - log_z.max())
     weight /= weight.sum()
@@ -561,7 +560,7 @@ def _over_turns(posts: Sequence[CausePosterior], priors: dict[str, float]) -> tu
 
     families = {
         name: FamilyPosterior(
-            log_evidence=float(special.logsumexp([p.families[name].log_evidence for p in posts], b=1.0 / len(posts))),
+            log_evidence=float(logsumexp([p.families[name].log_evidence for p in posts]) - math.log(len(posts))),
             probability=float(sum(w * p.probability(name) for w, p in zip(weight, posts, strict=True))),
         )
         for name in posts[0].families
@@ -584,8 +583,8 @@ def change_likelihood(posts: Sequence[CausePosterior]) -> dict[str, Any]:
     reads back to the same digits)."""
     lls = np.stack([p.degree_log_likelihood for p in posts if p.degree_log_likelihood is not None])
     with np.errstate(divide="ignore"):
-        ll = special.logsumexp(lls, axis=0) - math.log(len(posts))
-    broad = float(special.logsumexp([p.families["unexplained"].log_evidence for p in posts]) - math.log(len(posts)))
+        ll = logsumexp(lls, axis=0) - math.log(len(posts))
+    broad = float(logsumexp([p.families["unexplained"].log_evidence for p in posts]) - math.log(len(posts)))
     finite = ll[np.isfinite(ll)]
     if finite.size == 0 or not math.isfinite(broad):
         # no degree has a finite likelihood (a change of exactly nothing: a record identical to its baseline's
