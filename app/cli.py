@@ -1092,7 +1092,12 @@ def _add_record_options(parser: argparse.ArgumentParser) -> None:
         help="standard uncertainty of --speed-rpm [%% of it] (default 1: a SCADA mean); the speed is refined from "
         "the record's lines within it; 0 takes it as exact",
     )
-    parser.add_argument("--power-kw", type=_positive(), default=None, help="transmitted power [kW] (default: rated)")
+    parser.add_argument(
+        "--power-kw",
+        type=_positive(),
+        default=None,
+        help="transmitted power [kW]; diagnose without it averages the verdict over 25-100 %% of rated power",
+    )
     parser.add_argument("--gearbox", default="paper-2mw", help="preset name or FILE.json (default paper-2mw)")
     parser.add_argument(
         "--band",

@@ -1599,6 +1599,7 @@ def main() -> int:
         rows, done = saved["single"], saved["turbines"]
         wall, built, git, now = saved["wall_s"], saved["built"], saved["git"], saved["generated"]
         reused = saved.get("records_reused", False)
+        held = saved.get("records_held", 0)
         splits = saved.get("splits", ["tuning"])
         worlds = saved.get("worlds", ["perturbed"])
         quick = saved.get("quick", args.quick)
@@ -1610,6 +1611,8 @@ def main() -> int:
             load_world(world)  # a world that is not in the tree stops the run before any bank is built
         seeds_of = {"tuning": (args.seed,) if args.seed is not None else SPLITS["tuning"], "held-out": HELD_OUT}
         started = time.perf_counter()
+        # the code that runs is the tree's now: a commit made while the run goes on is not it
+        git = _git()
         cache = TemplateCache(args.cache)
         studies = {"single", "baselines"} - ({"baselines"} if args.only == "single" else set())
         studies -= {"single"} if args.only == "baselines" else set()
@@ -1642,6 +1645,7 @@ def main() -> int:
         rows, done = [], []
         # records kept by an earlier run (--records) are read back, not simulated: say so beside the wall time
         reused = bool(args.records) and any(Path(args.records).glob("*.npz"))
+        held = len(list(Path(args.records).glob("*.npz"))) if reused else 0
         with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(args.cache, args.records)) as pool:
             futures = [pool.submit(run_turbine, j) for j in turbines] + [pool.submit(run_single, j) for j in singles]
             for f in tqdm(as_completed(futures), total=len(futures), desc="records", file=sys.stderr):
@@ -1649,7 +1653,7 @@ def main() -> int:
                 (done if "later" in r else rows).append(r)
         rows.sort(key=lambda r: (r.get("world", ""), r.get("split", ""), r["index"]))
         done.sort(key=lambda r: (r.get("split", ""), r["index"]))
-        wall, git = time.perf_counter() - started, _git()
+        wall = time.perf_counter() - started
         now = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
         if args.json:
             saved = {
@@ -1660,6 +1664,7 @@ def main() -> int:
                 "git": git,
                 "generated": now,
                 "records_reused": reused,
+                "records_held": held,
                 "splits": splits,
                 "worlds": worlds,
                 "quick": quick,
@@ -1675,7 +1680,9 @@ def main() -> int:
         or "none, all found in the cache"
     )
     reused_text = (
-        "; the records were read back from an earlier run's `--records` directory, so the time is the diagnoses'"
+        "; the records an earlier run kept in the `--records` directory"
+        + (f" ({held} files)" if held else "")
+        + " were read back, not simulated, so for them the time is the diagnoses'"
         if reused
         else ""
     )
@@ -1741,7 +1748,9 @@ were set on the tests' own simulator records, not on this report's rows of eithe
 weighed on this run's rows afterwards (a poor fit read as normal) was not adopted. The load asymmetry's
 dependence on the torque (docs/model.md Eq. 117) comes from the statics and moves the prior's scale to the
 rated torque its source gives it; its effect on the tuning split is in docs/notes/load-sharing-torque.md, and
-no constant was set on it.
+no constant was set on it. A told power is weighed as a measurement (Eq. 118), its default uncertainty (5 % of
+rated) taken from the SCADA literature, not from either world; its effect on the tuning split is in
+docs/notes/power-as-a-measurement.md.
 {"This is a `--quick` run: a few records per kind, the intervals too wide to show any goal." if quick else ""}
 
 The templates are the nominal gearbox's (ideal: docs/model.md §12 with every error zero). Every record of the

@@ -144,6 +144,16 @@ class DiagnosisMetadata(Strict):
             raise PydanticCustomError("value_error", "{why}", {"why": why})
         return value
 
+    @field_validator("power_uncertainty_kw")
+    @classmethod
+    def _with_a_power(cls, value: float | None, info: ValidationInfo) -> float | None:
+        # (a power_kw that failed its own check is not in info.data: its error is the one to read)
+        if value is not None and "power_kw" in info.data and info.data["power_kw"] is None:
+            raise PydanticCustomError(
+                "value_error", "is the uncertainty of power_kw: give power_kw with it, or leave this out", {}
+            )
+        return value
+
     @field_validator("alarm_percent")
     @classmethod
     def _alarm_above_watch(cls, value: float, info: ValidationInfo) -> float:

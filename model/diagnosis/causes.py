@@ -786,6 +786,8 @@ class CausePosterior:
     degree_log_likelihood: np.ndarray | None = None
     #: (offset, σ) of ln of the record's torque over the templates' (Eq. 118): (0, 0) when it is theirs exactly
     torque: tuple[float, float] = (0.0, 0.0)
+    #: a told power's torque ratio T / T_rated and its templates' (their weighted one): None without a told power
+    told_torque: tuple[float, float] | None = None
 
     def probability(self, family: str) -> float:
         fam = self.families.get(family)

@@ -19,11 +19,10 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import InputError
 from ..physics.parameters import Gearbox, ParameterError
 from ..signal.data_quality import check_record
 from .analysis import DEFAULT_SPEED_UNCERTAINTY_PERCENT, Analysis, analyze
-from .severity import Severity, Thresholds, estimate_severity
+from .severity import Severity, Thresholds, estimate_severity, power_uncertainty
 from .templates import (
     POWER_REUSE_TOLERANCE,
     SPEED_REUSE_TOLERANCE,
@@ -39,27 +38,6 @@ from .templates import (
 TEMPLATE_MIN_DURATION_S = 15.0
 #: The powers a record without its power is matched at, as fractions of rated power [-].
 UNKNOWN_POWER_FRACTIONS = (0.25, 0.5, 0.75, 1.0)
-#: A told power's standard uncertainty when the post gives none [% of rated power]: a SCADA ten-minute mean
-#: against the mean over a 30 s record. Below rated the power follows the wind's turbulence, whose ten-minute
-#: standard deviation SCADA keeps beside the mean (IEC 61400-25; IEC 61400-12-1 bins it), some 5-10 % of rated at a
-#: moderate turbulence intensity; a 30 s mean keeps most of it. Above rated the pitch control holds the power
-#: within a few %. Give the turbine's own (its ten-minute standard deviation) where SCADA has it.
-DEFAULT_POWER_UNCERTAINTY_PERCENT = 5.0
-
-
-def power_uncertainty(gearbox: Gearbox, power_kw: float | None, uncertainty_kw: float | None) -> float | None:
-    """The standard uncertainty of a told power [kW]: ``uncertainty_kw`` as given (0: exact), else
-    :data:`DEFAULT_POWER_UNCERTAINTY_PERCENT` of the gearbox's rated power; None without a told power."""
-    if power_kw is None:
-        return None
-    if uncertainty_kw is not None:
-        if not (uncertainty_kw >= 0 and math.isfinite(uncertainty_kw)):
-            raise InputError(
-                "power_uncertainty_kw",
-                f"must be a finite number ≥ 0 [kW] (0: the power is exact), got {uncertainty_kw!r}",
-            )
-        return float(uncertainty_kw)
-    return DEFAULT_POWER_UNCERTAINTY_PERCENT / 100.0 * gearbox.rated_power_w / 1e3
 
 
 def template_duration(speed_rpm: float) -> float:

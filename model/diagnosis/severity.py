@@ -56,6 +56,30 @@ INTERVAL_PROBABILITY = 0.90
 #: like the amplitude, which no record resolves; a no-change line (complex Gaussian, E|Δ|² = spread²) falls below
 #: a tenth of its spread by chance with probability 1 − e^(−1/100) = 1 %
 CHANGE_FLOOR = 0.1
+#: A told power's standard uncertainty when the post gives none [% of rated power]: a SCADA ten-minute mean
+#: against the mean over a 30 s record. Below rated the power follows the wind's turbulence, whose ten-minute
+#: standard deviation SCADA keeps beside the mean (IEC 61400-25; IEC 61400-12-1 bins it), some 5-10 % of rated at a
+#: moderate turbulence intensity; a 30 s mean keeps most of it. Above rated the pitch control holds the power
+#: within a few %. Give the turbine's own (its ten-minute standard deviation) where SCADA has it.
+DEFAULT_POWER_UNCERTAINTY_PERCENT = 5.0
+
+
+def power_uncertainty(gearbox: Any, power_kw: float | None, uncertainty_kw: float | None) -> float | None:
+    """The standard uncertainty of a told power [kW]: ``uncertainty_kw`` as given (0: exact), else
+    :data:`DEFAULT_POWER_UNCERTAINTY_PERCENT` of the gearbox's rated power; None without a told power."""
+    if uncertainty_kw is not None:
+        if not (uncertainty_kw >= 0 and math.isfinite(uncertainty_kw)):
+            raise InputError(
+                "power_uncertainty_kw",
+                f"must be a finite number ≥ 0 [kW] (0: the power is exact), got {uncertainty_kw!r}",
+            )
+    if power_kw is None:
+        return None
+    if uncertainty_kw is not None:
+        return float(uncertainty_kw)
+    return DEFAULT_POWER_UNCERTAINTY_PERCENT / 100.0 * gearbox.rated_power_w / 1e3
+
+
 #: The widest relative uncertainty of a told power's torque that Eq. 118 weighs (σ of ln T): a power told as
 #: 100 ± 100 kW says little more than that there was one.
 MAX_TORQUE_LOG_SIGMA = 1.0
@@ -234,11 +258,13 @@ def _asymmetry_at_record_torque(
 
 
 def _rated_asymmetry(
-    parameter: np.ndarray, weights: np.ndarray, torque: tuple[float, float]
+    parameter: np.ndarray, weights: np.ndarray, torque: tuple[float, float], planets: int = 3
 ) -> tuple[float, float, float]:
     """S_r's median and 90 % interval when the record's torque is the templates' × e^u (Eq. 118): each point's
-    posterior spread over the S_r values its lines stand for (:func:`rated_asymmetry_nodes`), pooled on a log grid."""
+    posterior spread over the S_r values its lines stand for (:func:`rated_asymmetry_nodes`), at most an unloaded
+    planet's (Eq. 117's cap), pooled on a log grid."""
     values, given = rated_asymmetry_nodes(parameter, *torque)
+    values = np.minimum(values, unloaded_asymmetry(planets))
     mass = (weights[:, None] * given).ravel()
     log_values = np.log(np.maximum(values.ravel(), 1e-300))
     lo, hi = float(log_values[values.ravel() > 0].min()), float(log_values.max())
@@ -251,24 +277,42 @@ def _rated_asymmetry(
     return weighted_median(grid, pooled), lo, hi
 
 
+@dataclass(frozen=True)
+class RecordTorque:
+    """A told power's torque against its templates' (docs/model.md Eq. 118): ln(T_record / T_templates) ~
+    N(``offset``, ``sigma``²), and the two torque ratios T / T_rated [-]."""
+
+    offset: float
+    sigma: float
+    record_ratio: float
+    templates_ratio: float
+
+
 def record_torque(
     analysis: Analysis, banks: Sequence[tuple[float, Sequence[tuple[TemplateBank, float]]]]
-) -> tuple[float, float]:
-    """(offset, σ) of ln of the record's torque over its templates' (docs/model.md Eq. 118), for a told power
-    (one entry of ``banks``): the offset where the templates' point (the banks' weighted torque) is not the told
-    one, σ = ``power_uncertainty_kw`` / ``power_kw`` (at most :data:`MAX_TORQUE_LOG_SIGMA`); (0, 0) without a
-    told power, whose powers are the grid's own."""
+) -> RecordTorque | None:
+    """The record's torque against its templates' (Eq. 118), for a told power (one entry of ``banks``): the
+    offset where the templates' point (the banks' weighted torque, neighbouring banks blended) is not the told
+    one; σ = ``power_uncertainty_kw`` / ``power_kw`` (the default of :func:`power_uncertainty` when the analysis
+    carries none; at most :data:`MAX_TORQUE_LOG_SIGMA`: to first order, the told power is the median). None
+    without a told power, whose powers are the grid's own."""
     op = analysis.operating_point
     power = op.get("power_kw")
     if power is None or len(banks) != 1 or not power > 0:
-        return (0.0, 0.0)
+        return None
     parts = banks[0][1]
+    gearbox = parts[0][0].gearbox
     total = sum(w for _, w in parts)
     templates = sum(w * torque_ratio(b.gearbox, b.speed_rpm, b.power_kw) for b, w in parts) / total
-    record = torque_ratio(parts[0][0].gearbox, float(op["speed_rpm"]), float(power))
-    sigma = float(op.get("power_uncertainty_kw") or 0.0) / float(power)
+    record = torque_ratio(gearbox, float(op["speed_rpm"]), float(power))
+    told = op["power_uncertainty_kw"] if "power_uncertainty_kw" in op else power_uncertainty(gearbox, power, None)
     offset = math.log(record / templates)
-    return (0.0 if abs(offset) < 1e-12 else offset, min(sigma, MAX_TORQUE_LOG_SIGMA))
+    return RecordTorque(
+        offset=0.0 if abs(offset) < 1e-12 else offset,
+        sigma=min(float(told or 0.0) / float(power), MAX_TORQUE_LOG_SIGMA),
+        record_ratio=record,
+        templates_ratio=templates,
+    )
 
 
 def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: float | None) -> list[dict[str, Any]]:
@@ -288,12 +332,18 @@ def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: flo
             rated_lo, rated_hi = highest_density_interval(
                 fam.parameter, fam.weights / fam.weights.sum(), INTERVAL_PROBABILITY
             )
-            s_median, lo, hi, ratio = _asymmetry_at_record_torque(post, fam, n, (rated, rated_lo, rated_hi))
-            if post.torque != (0.0, 0.0):
-                # a told power is a measurement (Eq. 118): the lines fix |S| at the templates' torque, and the
-                # record's own torque, hence its S_r, carries the power's uncertainty
-                ratio *= math.exp(post.torque[0])
-                rated, rated_lo, rated_hi = _rated_asymmetry(fam.parameter, fam.weights, post.torque)
+            told = post.told_torque
+            if told is None:
+                s_median, lo, hi, ratio = _asymmetry_at_record_torque(post, fam, n, (rated, rated_lo, rated_hi))
+            else:
+                # a told power is a measurement (Eq. 118): the lines fix |S| at the templates' (weighted) torque,
+                # the record is at its told power's, and its S_r carries that power's uncertainty
+                s_median, lo, hi = (
+                    float(v) for v in asymmetry_at_torque(np.array([rated, rated_lo, rated_hi]), told[1], n)
+                )
+                ratio = told[0]
+                if post.torque != (0.0, 0.0):
+                    rated, rated_lo, rated_hi = _rated_asymmetry(fam.parameter, fam.weights, post.torque, n)
             k_gamma, k_gamma_interval = _k_gamma(s_median, lo, hi, n)
             k_gamma_rated, k_gamma_rated_interval = _k_gamma(rated, rated_lo, rated_hi, n)
             parameter = {
@@ -420,7 +470,12 @@ def estimate_severity(
     n_planets = primary.gearbox.gears.planets
     obs = observe(analysis, n_planets)
     _check_planetary_signature(obs)
-    post = posterior(obs, _banks_templates(obs, banks), torque=record_torque(analysis, banks))
+    told = record_torque(analysis, banks)
+    post = posterior(
+        obs, _banks_templates(obs, banks), torque=(0.0, 0.0) if told is None else (told.offset, told.sigma)
+    )
+    if told is not None:
+        post.told_torque = (told.record_ratio, told.templates_ratio)
     # the state follows the evidence for looseness among the modelled causes: a record no family explains
     # (``unexplained``) is a statement about the model, reported in the quality and the causes, never a fault
     grid = post.degree_grid

@@ -241,6 +241,12 @@ UPLOADS = [
     ("power-negative", upload(GOOD_NPY, power_kw=-1), 422, "power_kw"),
     ("power-absurd", upload(GOOD_NPY, power_kw=1e12), 422, "power_kw"),
     ("power-uncertainty-negative", upload(GOOD_NPY, power_uncertainty_kw=-10), 422, "power_uncertainty_kw"),
+    (
+        "power-uncertainty-without-power",
+        upload(GOOD_NPY, power_kw=None, power_uncertainty_kw=50),
+        422,
+        "power_uncertainty_kw",
+    ),
     ("units-unknown", upload(GOOD_NPY, units="furlongs"), 422, "units"),
     ("preset-unknown", upload(GOOD_NPY, gearbox={"preset": "no-such-gearbox"}), 422, "gearbox.preset"),
     (

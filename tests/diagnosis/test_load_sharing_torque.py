@@ -214,6 +214,7 @@ def test_a_told_power_between_the_banks_is_read_at_its_own_torque(bank_12rpm, li
     told.operating_point["power_uncertainty_kw"] = power_uncertainty(Gearbox(), 1800.0, None)
     assert told.operating_point["power_uncertainty_kw"] == pytest.approx(100.0)  # 5 % of rated
     at_bank = analyze(light_planet_at_1800_kw, FS, Gearbox(), speed_rpm=12.0, power_kw=2000.0)
+    at_bank.operating_point["power_uncertainty_kw"] = 0.0  # exact, and at the bank's power
     read = {}
     for name, analysis in (("told", told), ("at_bank", at_bank)):
         sev = estimate_severity(analysis, bank_12rpm)
@@ -235,3 +236,31 @@ def test_a_negative_power_uncertainty_is_refused_by_name():
     assert refused.value.field == "power_uncertainty_kw"
     assert power_uncertainty(Gearbox(), None, 50.0) is None
     assert power_uncertainty(Gearbox(), 1000.0, 0.0) == 0.0
+
+
+def test_a_blend_of_banks_reports_the_told_powers_torque(bank_12rpm, light_planet_at_1800_kw):
+    """Two banks blended half and half about a told 1500 kW (2000 kW and one standing for 1000 kW): the
+    templates' torque is their weighted one, 0.75 of rated, so the record is read at no offset, and the cause
+    reports 0.75, the told power's torque, not the first bank's 1.0."""
+    at_1000 = dataclasses.replace(bank_12rpm, power_kw=1000.0)
+    analysis = analyze(light_planet_at_1800_kw, FS, Gearbox(), speed_rpm=12.0, power_kw=1500.0)
+    sev = estimate_severity(analysis, [(1500.0, [(bank_12rpm, 0.5), (at_1000, 0.5)])])
+    parameter = next(c for c in sev.causes if c["cause"] == "load_sharing")["parameter"]
+    assert parameter["torque_ratio"] == pytest.approx(0.75, abs=1e-6)
+    assert sev.posterior is not None and sev.posterior.torque[0] == 0.0
+    # and the default uncertainty (none was told): 5 % of rated over 1500 kW
+    assert sev.posterior.torque[1] == pytest.approx(100.0 / 1500.0)
+
+
+def test_a_power_told_as_no_better_than_itself_is_weighed_at_the_widest_torque_prior(bank_12rpm):
+    """σ = σ_P / P is capped at MAX_TORQUE_LOG_SIGMA: 100 ± 400 kW weighs as ± 100 %."""
+    from types import SimpleNamespace
+
+    from model.diagnosis.severity import MAX_TORQUE_LOG_SIGMA, record_torque
+
+    analysis = SimpleNamespace(operating_point={"power_kw": 100.0, "speed_rpm": 12.0, "power_uncertainty_kw": 400.0})
+    told = record_torque(analysis, [(100.0, [(bank_12rpm, 1.0)])])
+    assert told is not None and told.sigma == MAX_TORQUE_LOG_SIGMA == 1.0
+    assert told.record_ratio == pytest.approx(0.05) and told.templates_ratio == pytest.approx(1.0)
+    assert told.offset == pytest.approx(np.log(0.05))
+    assert record_torque(SimpleNamespace(operating_point={"power_kw": None, "speed_rpm": 12.0}), []) is None

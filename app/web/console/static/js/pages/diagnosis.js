@@ -337,7 +337,9 @@ export async function renderDiagnosis(root, [diagnosisId]) {
           ? ` (± ${num(op.speed_uncertainty_rpm, 2)} rpm, from the record's line structure)` : op.speed_source === "metadata"
             ? " (given with the record)" : op.speed_source === "refined"
               ? ` (told ${num(op.speed_told_rpm, 5)} ± ${num(op.speed_told_uncertainty_rpm, 2)} rpm, refined from the record's lines to ± ${num(op.speed_uncertainty_rpm, 2)} rpm)` : ""}`)],
-        ["power", op.power_kw !== undefined && op.power_kw !== null ? `${num(op.power_kw, 4)} kW` : "rated"],
+        ["power", h("span", { id: "power-source" }, op.power_kw === undefined || op.power_kw === null ? "—"
+          : op.power_source === "marginalised" ? `not given: about ${num(op.power_kw, 4)} kW, the verdict averaged over the plausible powers`
+            : `${num(op.power_kw, 4)} kW${op.power_uncertainty_kw ? ` ± ${num(op.power_uncertainty_kw, 2)} kW (told)` : " (told, taken as exact)"}`)],
         ["carrier frequency f_c", `${fixed(fc, 4)} Hz`],
         ["mesh frequency f_m", `${fixed(fm, 3)} Hz`],
         ["planet pass N f_c", `${fixed(op.planet_pass_hz, 4)} Hz${planets ? ` (N = ${planets})` : ""}`],
