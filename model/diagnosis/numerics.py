@@ -1,8 +1,9 @@
 """Small numerical helpers of the diagnosis: a log-sum-exp without scipy's per-call overhead.
 
 ``scipy.special.logsumexp`` checks and converts its input through the array API on every call, some 0.15-0.3 ms;
-the causes' posterior calls it a few dozen times per record, which was a fifth of a warm diagnosis's severity
-step (docs/benchmarks.md). This one is the same arithmetic (the largest term taken out) on plain numpy arrays.
+the causes' posterior calls it a few dozen times per record. This one is the same arithmetic (the largest term
+taken out) on plain numpy arrays; it took 18 % off a one-bank severity step (docs/benchmarks.md, "The severity
+step").
 """
 
 from __future__ import annotations
