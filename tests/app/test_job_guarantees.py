@@ -16,38 +16,15 @@ from sqlalchemy import select
 
 from app.jobs.store import JobStore
 from app.persistence.db import JobRow, make_engine, migrate
-from app.persistence.jobrows import MAX_ATTEMPTS, JobKind, JobStatus, new_id
+from app.persistence.jobrows import MAX_ATTEMPTS, JobKind, JobStatus
 from app.persistence.sessions import WriteSessions
+from tests.support.jobs import add_job, job_row
 
 
 def _sessions(url: str):
     migrate(url)
     engine = make_engine(url)
     return engine, WriteSessions(engine)
-
-
-def _add(sessions, kind: str, owner: str = "key-1", **fields) -> str:
-    job_id = new_id("job")
-    with sessions() as session:
-        session.add(
-            JobRow(
-                id=job_id,
-                kind=kind,
-                status=fields.pop("status", JobStatus.QUEUED),
-                progress=0.0,
-                params=fields.pop("params", {}),
-                owner=owner,
-                attempts=fields.pop("attempts", 0),
-                **fields,
-            )
-        )
-        session.commit()
-    return job_id
-
-
-def _row(sessions, job_id: str) -> JobRow:
-    with sessions() as session:
-        return session.get_one(JobRow, job_id)
 
 
 @pytest.mark.service
@@ -61,7 +38,7 @@ def test_a_job_that_kills_its_worker_process_fails_after_its_attempts(tmp_path):
 
     url = f"sqlite:///{tmp_path}/jobs.db"
     engine, sessions = _sessions(url)
-    crash = _add(sessions, JobKind.DIAGNOSIS, params={"diagnosis_id": "dg_crash"})
+    crash = add_job(sessions, JobKind.DIAGNOSIS, params={"diagnosis_id": "dg_crash"})
 
     async def scenario() -> tuple[JobRow, int]:
         runner = JobRunner(Settings(data_dir=tmp_path, workers=1, database_url=url), sessions, Metrics())
@@ -73,9 +50,9 @@ def test_a_job_that_kills_its_worker_process_fails_after_its_attempts(tmp_path):
         await runner.start()
         try:
             deadline = time.monotonic() + 120
-            while _row(sessions, crash).status != JobStatus.FAILED and time.monotonic() < deadline:
+            while job_row(sessions, crash).status != JobStatus.FAILED and time.monotonic() < deadline:
                 await asyncio.sleep(0.1)
-            return _row(sessions, crash), await runner.pool.submit(JobKind.DIAGNOSIS, abs, -3)
+            return job_row(sessions, crash), await runner.pool.submit(JobKind.DIAGNOSIS, abs, -3)
         finally:
             await runner.stop()
 
@@ -98,17 +75,17 @@ def test_a_diagnosis_at_its_keys_quota_is_released_when_the_keys_job_ends(backen
     engine, sessions = _sessions(url)
     store = JobStore(sessions)
     try:
-        build = _add(sessions, JobKind.TEMPLATE, status=JobStatus.RUNNING, dedup_key="bank-a", attempts=1)
-        diagnosis = _add(sessions, JobKind.DIAGNOSIS, params={"diagnosis_id": "dg_q"})
+        build = add_job(sessions, JobKind.TEMPLATE, status=JobStatus.RUNNING, dedup_key="bank-a", attempts=1)
+        diagnosis = add_job(sessions, JobKind.DIAGNOSIS, params={"diagnosis_id": "dg_q"})
         (claim,), _ = store.claim(1, room={JobKind.DIAGNOSIS: 1})
         assert store.wait_for_templates(claim, "bank-b", {"speed_rpm": 12.0}, quota=1) == "waiting"
-        waiting = _row(sessions, diagnosis)
+        waiting = job_row(sessions, diagnosis)
         assert waiting.status == JobStatus.RUNNING and waiting.depends_on == build and waiting.params["quota_wait"]
         with sessions() as session:  # no build of bank-b was started: the key was at its quota
             assert session.scalars(select(JobRow).where(JobRow.dedup_key == "bank-b")).first() is None
 
         store.fail(build, {"title": "boom"})
-        released = _row(sessions, diagnosis)
+        released = job_row(sessions, diagnosis)
         assert released.status == JobStatus.QUEUED and released.depends_on is None and released.error is None
 
         (again,), _ = store.claim(1, room={JobKind.DIAGNOSIS: 1})
@@ -117,7 +94,7 @@ def test_a_diagnosis_at_its_keys_quota_is_released_when_the_keys_job_ends(backen
         with sessions() as session:
             own = session.scalars(select(JobRow).where(JobRow.dedup_key == "bank-b")).one()
         assert own.owner == "key-1" and own.status == JobStatus.QUEUED
-        attached = _row(sessions, diagnosis)
+        attached = job_row(sessions, diagnosis)
         assert attached.depends_on == own.id and not attached.params["quota_wait"]
     finally:
         engine.dispose()

@@ -26,6 +26,7 @@ from app.persistence.db import JobRow, SimulationRow, make_engine, migrate, utcn
 from app.persistence.jobrows import JobKind, JobStatus, new_id, new_template_job
 from app.persistence.sessions import WriteSessions
 from tests.support import PROJECT_ROOT
+from tests.support.jobs import add_job
 
 #: a running service (its worker pool, receivers, nodes): the service tier, slow (tests/conftest.py)
 pytestmark = pytest.mark.service
@@ -39,25 +40,6 @@ def shared(fresh_postgres_url):
     sessions = WriteSessions(engine)
     yield fresh_postgres_url, sessions, JobStore(sessions)
     engine.dispose()
-
-
-def add_job(sessions, kind: str, **fields) -> str:
-    job_id = new_id("job")
-    with sessions() as session:
-        session.add(
-            JobRow(
-                id=job_id,
-                kind=kind,
-                status=fields.pop("status", JobStatus.QUEUED),
-                progress=0.0,
-                params=fields.pop("params", {}),
-                owner="key-1",
-                attempts=0,
-                **fields,
-            )
-        )
-        session.commit()
-    return job_id
 
 
 def row(sessions, job_id: str) -> JobRow:
