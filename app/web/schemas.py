@@ -242,7 +242,9 @@ class OperatingPointOut(BaseModel):
     )
     power_kw: float | None = None
     power_uncertainty_kw: float | None = Field(
-        None, description="standard uncertainty of the told power the verdict weighed [kW] (null: no power told)"
+        None,
+        description="standard uncertainty of the told power [kW] (null: no power told); the verdict weighs at most "
+        "an uncertainty as large as the power itself",
     )
     carrier_hz: float
     mesh_hz: float
