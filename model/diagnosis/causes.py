@@ -53,7 +53,7 @@ import numpy as np
 
 from ..signal.lines import fault_orders as carrier_fault_orders
 from ..signal.lines import noise_floor
-from .numerics import logsumexp
+from .numerics import logsumexp as _logsumexp
 from .templates import RIPPLE_P1, TemplateBank
 
 #: Families and their prior probabilities (a choice, documented in docs/severity-notes.md): looseness is
@@ -475,35 +475,55 @@ def asymmetry_at_torque(rated: np.ndarray, ratio: float, planets: int = 3) -> np
 TORQUE_NODES = 21
 
 
-def torque_prior_shift(rated: np.ndarray, log_offset: float, log_sigma: float, nodes: int = TORQUE_NODES) -> np.ndarray:
-    """The change of log prior mass of template points whose lines are those of S_r = ``rated`` at the templates'
-    torque, when the record's torque is the templates' × e^u, u ~ N(``log_offset``, ``log_sigma``²) (docs/model.md
-    Eq. 118): the same lines are then |S| = S_r / ρ_t of a gearbox whose S_r is ``rated`` e^u, so each point weighs
-    E_u[h(S_r e^u) e^u] / h(S_r), h the half-normal density of ASYMMETRY_PRIOR_SCALE (e^u: the Jacobian of |S| at
-    the record's torque). Zero when the torque is the templates' exactly. Gauss–Hermite over u [-]."""
-    rated = np.asarray(rated, dtype=float)
-    if log_offset == 0.0 and log_sigma == 0.0:
-        return np.zeros_like(rated)
+@dataclass(frozen=True)
+class RecordTorque:
+    """A told power's torque against its templates' (docs/model.md Eq. 118): ln(T_record / T_templates) ~
+    N(``offset``, ``sigma``²), and the two torque ratios T / T_rated [-] (the templates': their banks' weighted)."""
+
+    offset: float
+    sigma: float
+    record_ratio: float
+    templates_ratio: float
+
+    @property
+    def exact(self) -> bool:
+        """The record is at the templates' torque, known exactly: Eq. 118 changes nothing."""
+        return self.offset == 0.0 and self.sigma == 0.0
+
+
+def _torque_nodes(rated: np.ndarray, torque: RecordTorque, nodes: int) -> tuple[np.ndarray, np.ndarray]:
+    """For template points of asymmetry ``rated`` at the templates' torque: the S_r values S_r e^{u_k} they stand
+    for at the record's (points, nodes), and log of each node's weight w_k e^{u_k} h(S_r e^{u_k}) up to the
+    constant of h (Eq. 118; Gauss–Hermite over u)."""
     z, w = _gauss_hermite(nodes)
-    u = log_offset + log_sigma * z
-    scaled = rated[:, None] * np.exp(u)[None, :] / ASYMMETRY_PRIOR_SCALE
-    terms = np.log(w)[None, :] + u[None, :] - 0.5 * scaled**2
-    return _logsumexp(terms, axis=1) + 0.5 * (rated / ASYMMETRY_PRIOR_SCALE) ** 2
+    u = torque.offset + torque.sigma * z
+    values = np.asarray(rated, dtype=float)[:, None] * np.exp(u)[None, :]
+    return values, np.log(w)[None, :] + u[None, :] - 0.5 * (values / ASYMMETRY_PRIOR_SCALE) ** 2
+
+
+def torque_prior_shift(rated: np.ndarray, torque: RecordTorque, nodes: int = TORQUE_NODES) -> np.ndarray:
+    """The change of log prior mass of template points whose lines are those of S_r = ``rated`` at the templates'
+    torque, when the record's torque is the templates' × e^u, u ~ N(offset, σ²) (docs/model.md Eq. 118): the same
+    lines are then |S| = S_r / ρ_t of a gearbox whose S_r is ``rated`` e^u, so each point weighs
+    E_u[h(S_r e^u) e^u] / h(S_r), h the half-normal density of ASYMMETRY_PRIOR_SCALE (e^u: the Jacobian of |S| at
+    the record's torque). Zero when the torque is the templates' exactly [-]."""
+    rated = np.asarray(rated, dtype=float)
+    if torque.exact:
+        return np.zeros_like(rated)
+    _, log_mass = _torque_nodes(rated, torque, nodes)
+    return _logsumexp(log_mass, axis=1) + 0.5 * (rated / ASYMMETRY_PRIOR_SCALE) ** 2
 
 
 def rated_asymmetry_nodes(
-    rated: np.ndarray, log_offset: float, log_sigma: float, nodes: int = TORQUE_NODES
+    rated: np.ndarray, torque: RecordTorque, nodes: int = TORQUE_NODES
 ) -> tuple[np.ndarray, np.ndarray]:
     """What S_r each template point of asymmetry ``rated`` stands for when the record's torque is uncertain (Eq.
     118): the values S_r e^{u_k} (points, nodes) and their conditional probabilities given the point (rows sum to
     1). One node of probability 1 when the torque is the templates' exactly."""
     rated = np.asarray(rated, dtype=float)
-    if log_offset == 0.0 and log_sigma == 0.0:
+    if torque.exact:
         return rated[:, None], np.ones((rated.size, 1))
-    z, w = _gauss_hermite(nodes)
-    u = log_offset + log_sigma * z
-    values = rated[:, None] * np.exp(u)[None, :]
-    log_mass = np.log(w)[None, :] + u[None, :] - 0.5 * (values / ASYMMETRY_PRIOR_SCALE) ** 2
+    values, log_mass = _torque_nodes(rated, torque, nodes)
     mass = np.exp(log_mass - log_mass.max(axis=1, keepdims=True))
     return values, mass / mass.sum(axis=1, keepdims=True)
 
@@ -784,10 +804,8 @@ class CausePosterior:
     #: looseness families' likelihood at that degree (nuisances marginalised under their priors), mixed by their
     #: priors; −inf where no family reaches. What a record tells a filter over the degree, free of the prior
     degree_log_likelihood: np.ndarray | None = None
-    #: (offset, σ) of ln of the record's torque over the templates' (Eq. 118): (0, 0) when it is theirs exactly
-    torque: tuple[float, float] = (0.0, 0.0)
-    #: a told power's torque ratio T / T_rated and its templates' (their weighted one): None without a told power
-    told_torque: tuple[float, float] | None = None
+    #: a told power's torque against the templates' (Eq. 118): None without a told power
+    torque: RecordTorque | None = None
 
     def probability(self, family: str) -> float:
         fam = self.families.get(family)
@@ -815,25 +833,21 @@ def weighted_median(grid: np.ndarray, weights: np.ndarray) -> float:
     return float(grid[min(int(np.searchsorted(cdf, 0.5)), grid.size - 1)])
 
 
-def _logsumexp(values: np.ndarray, axis: Any = None) -> np.ndarray:
-    return logsumexp(values, axis=axis)
-
-
 def posterior(
     obs: Observation,
     banks: Sequence[tuple[float, Templates]],
     priors: dict[str, float] | None = None,
     relative_bands: bool = False,
-    torque: tuple[float, float] = (0.0, 0.0),
+    torque: RecordTorque | None = None,
 ) -> CausePosterior:
     """The causes of a record's lines against one or several banks (one per power when the power is unknown,
     flat prior over them). ``priors``: the families and their priors (default :data:`FAMILY_PRIOR`);
-    ``relative_bands``: the observation's bands are changes since a baseline; ``torque``: (offset, σ) of ln of
-    the record's torque over the templates' (a told power is a measurement, Eq. 118; one bank only)."""
+    ``relative_bands``: the observation's bands are changes since a baseline; ``torque``: a told power's torque
+    against the templates' (a told power is a measurement, Eq. 118; one bank only)."""
     priors = priors or FAMILY_PRIOR
     log_power_prior = -math.log(len(banks))
     if len(banks) > 1:
-        torque = (0.0, 0.0)  # each power's templates are at their own torque: the grid is the uncertainty
+        torque = None  # each power's templates are at their own torque: the grid is the uncertainty
     per_power: list[dict[str, tuple[FamilyGrid, np.ndarray]]] = []
     for _, t in banks:
         grids = {name: _at_torque(grid, torque) for name, grid in families(t, relative_bands).items() if name in priors}
@@ -920,13 +934,13 @@ def posterior(
     )
 
 
-def _at_torque(grid: FamilyGrid, torque: tuple[float, float]) -> FamilyGrid:
+def _at_torque(grid: FamilyGrid, torque: RecordTorque | None) -> FamilyGrid:
     """``grid`` with its asymmetry prior moved to the record's torque (Eq. 118), renormalised; itself when the
     torque is the templates' or the family has no asymmetry axis (the cached grids are never changed)."""
-    if grid.asymmetry is None or torque == (0.0, 0.0):
+    if grid.asymmetry is None or torque is None or torque.exact:
         return grid
     values, index = grid.asymmetry
-    log_prior = grid.log_prior + torque_prior_shift(values, *torque)[index]
+    log_prior = grid.log_prior + torque_prior_shift(values, torque)[index]
     return replace(grid, log_prior=log_prior - _logsumexp(log_prior))
 
 

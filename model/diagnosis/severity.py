@@ -36,6 +36,7 @@ from .causes import (
     CausePosterior,
     FamilyPosterior,
     Observation,
+    RecordTorque,
     asymmetry_at_torque,
     blend,
     observe,
@@ -67,17 +68,15 @@ DEFAULT_POWER_UNCERTAINTY_PERCENT = 5.0
 def power_uncertainty(gearbox: Any, power_kw: float | None, uncertainty_kw: float | None) -> float | None:
     """The standard uncertainty of a told power [kW]: ``uncertainty_kw`` as given (0: exact), else
     :data:`DEFAULT_POWER_UNCERTAINTY_PERCENT` of the gearbox's rated power; None without a told power."""
-    if uncertainty_kw is not None:
-        if not (uncertainty_kw >= 0 and math.isfinite(uncertainty_kw)):
-            raise InputError(
-                "power_uncertainty_kw",
-                f"must be a finite number ≥ 0 [kW] (0: the power is exact), got {uncertainty_kw!r}",
-            )
+    if uncertainty_kw is not None and not (uncertainty_kw >= 0 and math.isfinite(uncertainty_kw)):
+        raise InputError(
+            "power_uncertainty_kw", f"must be a finite number ≥ 0 [kW] (0: the power is exact), got {uncertainty_kw!r}"
+        )
     if power_kw is None:
         return None
-    if uncertainty_kw is not None:
-        return float(uncertainty_kw)
-    return DEFAULT_POWER_UNCERTAINTY_PERCENT / 100.0 * gearbox.rated_power_w / 1e3
+    if uncertainty_kw is None:
+        return DEFAULT_POWER_UNCERTAINTY_PERCENT / 100.0 * gearbox.rated_power_w / 1e3
+    return float(uncertainty_kw)
 
 
 #: The widest relative uncertainty of a told power's torque that Eq. 118 weighs (σ of ln T): a power told as
@@ -246,46 +245,33 @@ def _asymmetry_at_record_torque(
         median, lo, hi = (float(v) for v in asymmetry_at_torque(np.array(rated), float(ratios[0]), planets))
         return median, lo, hi, float(ratios[0])
     positive = fam.parameter[fam.parameter > 0]
-    grid = np.geomspace(positive.min() / ratios.max(), unloaded_asymmetry(planets), 96)
-    log_grid = np.log(grid)
-    mass = np.zeros(grid.size)
-    for ratio, weights in zip(ratios, by_power, strict=True):
-        values = asymmetry_at_torque(fam.parameter, float(ratio), planets)
-        at = np.abs(np.log(np.maximum(values, grid[0]))[:, None] - log_grid[None, :]).argmin(axis=1)
-        np.add.at(mass, at, weights)
-    lo, hi = highest_density_interval(grid, mass / mass.sum(), INTERVAL_PROBABILITY)
-    return weighted_median(grid, mass), lo, hi, float(ratios[top])
+    values = np.concatenate([asymmetry_at_torque(fam.parameter, float(r), planets) for r in ratios])
+    median, lo, hi = _pooled(values, by_power.ravel(), positive.min() / ratios.max(), unloaded_asymmetry(planets), 96)
+    return median, lo, hi, float(ratios[top])
 
 
-def _rated_asymmetry(
-    parameter: np.ndarray, weights: np.ndarray, torque: tuple[float, float], planets: int = 3
-) -> tuple[float, float, float]:
-    """S_r's median and 90 % interval when the record's torque is the templates' × e^u (Eq. 118): each point's
-    posterior spread over the S_r values its lines stand for (:func:`rated_asymmetry_nodes`), at most an unloaded
-    planet's (Eq. 117's cap), pooled on a log grid."""
-    values, given = rated_asymmetry_nodes(parameter, *torque)
-    values = np.minimum(values, unloaded_asymmetry(planets))
-    mass = (weights[:, None] * given).ravel()
-    log_values = np.log(np.maximum(values.ravel(), 1e-300))
-    lo, hi = float(log_values[values.ravel() > 0].min()), float(log_values.max())
-    size = 160
-    grid = np.exp(np.linspace(lo, hi, size))
-    # each value onto its nearest point of the log-even grid
-    at = np.clip(np.rint((log_values - lo) / max(hi - lo, 1e-300) * (size - 1)), 0, size - 1).astype(int)
-    pooled = np.bincount(at, weights=mass, minlength=grid.size)
+def _pooled(values: np.ndarray, mass: np.ndarray, low: float, high: float, size: int) -> tuple[float, float, float]:
+    """The median and 90 % interval of posterior ``mass`` at asymmetries ``values``, each put on its nearest point
+    of ``size`` log-even points from ``low`` to ``high`` (values beyond them on the ends)."""
+    log_lo, log_hi = math.log(low), math.log(high)
+    grid = np.exp(np.linspace(log_lo, log_hi, size))
+    step = max(log_hi - log_lo, 1e-300) / (size - 1)
+    at = np.clip(np.rint((np.log(np.maximum(values, 1e-300)) - log_lo) / step), 0, size - 1).astype(int)
+    pooled = np.bincount(at, weights=mass, minlength=size)
     lo, hi = highest_density_interval(grid, pooled / pooled.sum(), INTERVAL_PROBABILITY)
     return weighted_median(grid, pooled), lo, hi
 
 
-@dataclass(frozen=True)
-class RecordTorque:
-    """A told power's torque against its templates' (docs/model.md Eq. 118): ln(T_record / T_templates) ~
-    N(``offset``, ``sigma``²), and the two torque ratios T / T_rated [-]."""
-
-    offset: float
-    sigma: float
-    record_ratio: float
-    templates_ratio: float
+def _rated_asymmetry(
+    parameter: np.ndarray, weights: np.ndarray, torque: RecordTorque, planets: int = 3
+) -> tuple[float, float, float]:
+    """S_r's median and 90 % interval when the record's torque is the templates' × e^u (Eq. 118): each point's
+    posterior spread over the S_r values its lines stand for (:func:`rated_asymmetry_nodes`), at most an unloaded
+    planet's (Eq. 117's cap), pooled on a log grid."""
+    values, given = rated_asymmetry_nodes(parameter, torque)
+    values = np.minimum(values, unloaded_asymmetry(planets)).ravel()
+    positive = values[values > 0]
+    return _pooled(values, (weights[:, None] * given).ravel(), float(positive.min()), float(positive.max()), 160)
 
 
 def record_torque(
@@ -332,18 +318,19 @@ def causes_list(post: CausePosterior, bank: TemplateBank, lost_contact_from: flo
             rated_lo, rated_hi = highest_density_interval(
                 fam.parameter, fam.weights / fam.weights.sum(), INTERVAL_PROBABILITY
             )
-            told = post.told_torque
+            told = post.torque
             if told is None:
                 s_median, lo, hi, ratio = _asymmetry_at_record_torque(post, fam, n, (rated, rated_lo, rated_hi))
             else:
                 # a told power is a measurement (Eq. 118): the lines fix |S| at the templates' (weighted) torque,
                 # the record is at its told power's, and its S_r carries that power's uncertainty
                 s_median, lo, hi = (
-                    float(v) for v in asymmetry_at_torque(np.array([rated, rated_lo, rated_hi]), told[1], n)
+                    float(v)
+                    for v in asymmetry_at_torque(np.array([rated, rated_lo, rated_hi]), told.templates_ratio, n)
                 )
-                ratio = told[0]
-                if post.torque != (0.0, 0.0):
-                    rated, rated_lo, rated_hi = _rated_asymmetry(fam.parameter, fam.weights, post.torque, n)
+                ratio = told.record_ratio
+                if not told.exact:
+                    rated, rated_lo, rated_hi = _rated_asymmetry(fam.parameter, fam.weights, told, n)
             k_gamma, k_gamma_interval = _k_gamma(s_median, lo, hi, n)
             k_gamma_rated, k_gamma_rated_interval = _k_gamma(rated, rated_lo, rated_hi, n)
             parameter = {
@@ -470,12 +457,7 @@ def estimate_severity(
     n_planets = primary.gearbox.gears.planets
     obs = observe(analysis, n_planets)
     _check_planetary_signature(obs)
-    told = record_torque(analysis, banks)
-    post = posterior(
-        obs, _banks_templates(obs, banks), torque=(0.0, 0.0) if told is None else (told.offset, told.sigma)
-    )
-    if told is not None:
-        post.told_torque = (told.record_ratio, told.templates_ratio)
+    post = posterior(obs, _banks_templates(obs, banks), torque=record_torque(analysis, banks))
     # the state follows the evidence for looseness among the modelled causes: a record no family explains
     # (``unexplained``) is a statement about the model, reported in the quality and the causes, never a fault
     grid = post.degree_grid

@@ -151,13 +151,20 @@ def test_a_gearbox_that_shares_well_at_rated_torque_is_not_loose_at_a_quarter_of
 
 
 # ---------------------------------------------------------------- a told power is a measurement (Eq. 118)
+def _torque(offset: float, sigma: float):
+    """A record's torque against its templates' of this offset and σ (the ratios do not enter the prior's shift)."""
+    from model.diagnosis.causes import RecordTorque
+
+    return RecordTorque(offset=offset, sigma=sigma, record_ratio=1.0, templates_ratio=1.0)
+
+
 def test_an_exact_torque_leaves_the_asymmetry_prior_as_it_was():
     """Eq. 118 at μ = σ = 0 is the identity: no change of prior, one node of probability 1 at S_r itself."""
     from model.diagnosis.causes import rated_asymmetry_nodes, torque_prior_shift
 
     rated = np.geomspace(0.045, 1.5, 36)
-    assert np.array_equal(torque_prior_shift(rated, 0.0, 0.0), np.zeros(rated.size))
-    values, given = rated_asymmetry_nodes(rated, 0.0, 0.0)
+    assert np.array_equal(torque_prior_shift(rated, _torque(0.0, 0.0)), np.zeros(rated.size))
+    values, given = rated_asymmetry_nodes(rated, _torque(0.0, 0.0))
     assert np.array_equal(values[:, 0], rated) and np.array_equal(given, np.ones((rated.size, 1)))
 
 
@@ -174,8 +181,8 @@ def test_an_uncertain_torque_moves_the_prior_as_the_half_normal_over_the_torque_
         phi = np.exp(-0.5 * ((u - mu) / sigma) ** 2) / (sigma * np.sqrt(2 * np.pi))
         h = lambda s: np.exp(-0.5 * (s / ASYMMETRY_PRIOR_SCALE) ** 2)  # noqa: E731
         direct = [np.log(np.trapezoid(h(s * np.exp(u)) * np.exp(u) * phi, u) / h(s)) for s in rated]
-        assert torque_prior_shift(rated, mu, sigma) == pytest.approx(direct, abs=1e-4), (mu, sigma)
-    shift = torque_prior_shift(rated, 0.2, 0.0)
+        assert torque_prior_shift(rated, _torque(mu, sigma)) == pytest.approx(direct, abs=1e-4), (mu, sigma)
+    shift = torque_prior_shift(rated, _torque(0.2, 0.0))
     assert np.all(np.diff(shift) < 0)
 
 
@@ -189,9 +196,9 @@ def test_the_rated_asymmetry_of_an_uncertain_torque_spreads_over_it():
     at = int(np.argmin(np.abs(rated - 0.3)))
     weights = np.zeros(rated.size)
     weights[at] = 1.0
-    median, lo, hi = _rated_asymmetry(rated, weights, (np.log(1.2), 0.0))
+    median, lo, hi = _rated_asymmetry(rated, weights, _torque(np.log(1.2), 0.0))
     assert median == pytest.approx(1.2 * rated[at], rel=0.03) and lo == pytest.approx(hi, rel=0.03)
-    median, lo, hi = _rated_asymmetry(rated, weights, (0.0, 0.2))
+    median, lo, hi = _rated_asymmetry(rated, weights, _torque(0.0, 0.2))
     assert lo < rated[at] < hi
     assert np.log(hi / lo) == pytest.approx(2 * 1.645 * 0.2, rel=0.35), (lo, hi)
 
@@ -247,9 +254,9 @@ def test_a_blend_of_banks_reports_the_told_powers_torque(bank_12rpm, light_plane
     sev = estimate_severity(analysis, [(1500.0, [(bank_12rpm, 0.5), (at_1000, 0.5)])])
     parameter = next(c for c in sev.causes if c["cause"] == "load_sharing")["parameter"]
     assert parameter["torque_ratio"] == pytest.approx(0.75, abs=1e-6)
-    assert sev.posterior is not None and sev.posterior.torque[0] == 0.0
+    assert sev.posterior is not None and sev.posterior.torque is not None and sev.posterior.torque.offset == 0.0
     # and the default uncertainty (none was told): 5 % of rated over 1500 kW
-    assert sev.posterior.torque[1] == pytest.approx(100.0 / 1500.0)
+    assert sev.posterior.torque.sigma == pytest.approx(100.0 / 1500.0)
 
 
 def test_a_power_told_as_no_better_than_itself_is_weighed_at_the_widest_torque_prior(bank_12rpm):
