@@ -1644,8 +1644,8 @@ def main() -> int:
         turbines = turbines if "baselines" in studies else []
         rows, done = [], []
         # records kept by an earlier run (--records) are read back, not simulated: say so beside the wall time
-        reused = bool(args.records) and any(Path(args.records).glob("*.npz"))
-        held = len(list(Path(args.records).glob("*.npz"))) if reused else 0
+        held = sum(1 for _ in Path(args.records).glob("*.npz")) if args.records else 0
+        reused = held > 0
         with ProcessPoolExecutor(args.workers, initializer=_init, initargs=(args.cache, args.records)) as pool:
             futures = [pool.submit(run_turbine, j) for j in turbines] + [pool.submit(run_single, j) for j in singles]
             for f in tqdm(as_completed(futures), total=len(futures), desc="records", file=sys.stderr):
